@@ -1,0 +1,341 @@
+"""Thrust allocation for RoboBoat's four T200s in an X: tau = [X, Y, N] -> forces f.
+
+Geometry and sign convention (thesis 3.2, figure 18; model.md "Propulsion"): thruster
+i sits at body position (x_i, y_i) = (+Lxt, -Lyt), (+Lxt, +Lyt), (-Lxt, -Lyt),
+(-Lxt, +Lyt) (1 front-starboard, 2 front-port, 3 rear-starboard, 4 rear-port; body
+FLU) and a positive force f_i pushes the hull along the unit vectors
+(-1, -1)/sqrt2, (-1, +1)/sqrt2, (+1, -1)/sqrt2, (+1, +1)/sqrt2. So tau = B f with
+
+    B = [[-1, -1,  1,  1] / sqrt2,
+         [-1,  1, -1,  1] / sqrt2,
+         [-LT, LT, LT, -LT]],          LT = (Lxt + Lyt) / sqrt2,
+
+B B^T = diag(2, 2, 4 LT^2) and the null space is [1, 1, 1, 1]: equal force on all four
+thrusters produces no net wrench.
+
+Why more than the thesis's pseudo-inverse: the thesis allocates f = B^+ tau and assumes
+the forces stay within limits. Real T200s give about +40 / -30 N (asymmetric), and B^+
+tau always has zero mean, so a demand whose B^+ forces dip below -30 N is declared
+unreachable although shifting all four forces by the same lambda (null space) would fit
+it. `allocate_saturating` uses that freedom and, when no solution fits, scales the
+demand with a fixed priority instead of clipping individual thrusters (clipping turns
+the wrench in an arbitrary direction and spins the boat).
+
+Feasible set. Every allocator here reduces to a polytope in tau space, G tau <= h:
+- four thrusters: f = B^+ tau + lambda 1 fits [f_min, f_max] for some lambda iff
+  max_i a_i - min_i a_i <= f_max - f_min with a = B^+ tau, i.e. one inequality per
+  ordered pair (i, j): (B^+_i - B^+_j) tau <= f_max - f_min;
+- three thrusters (one failed): B_3 is 3x3 invertible, f = B_3^-1 tau is unique and
+  must satisfy f_min <= f <= f_max (six inequalities).
+Because 0 is interior (f_min < 0 < f_max), the fraction of the envelope a demand uses
+is max_k (G_k tau / h_k), and the largest feasible scale along a line is closed form:
+no LP, no bisection, exact to rounding, and deterministic.
+
+Priority when the demand is infeasible (documented contract): the achieved wrench is
+[k X, k Y, s N] with s, k in [0, 1], maximised lexicographically:
+1. yaw moment first: the largest s for which some k in [0, 1] fits (so N is kept whole
+   whenever it is feasible alone or beside part of the demanded translation);
+2. then the largest k that fits beside s N: the translation is scaled, its direction
+   preserved exactly.
+A feasible demand has s = k = 1, i.e. it is met exactly. Both maximisations are solved
+in closed form (the 2-variable LP's crossings), not by an iterative solver.
+Heading is the DOF whose loss is least recoverable (a spinning catamaran loses its
+track and its sensors' view) and the translation error is re-corrected next cycle by
+the position loop, hence this order.
+
+Inside the envelope, lambda minimises sum(f^2) (the thesis's own objective): it is the
+value closest to 0 inside the feasible lambda interval, so whenever B^+ tau already
+fits, the result is exactly the thesis's pseudo-inverse.
+
+With two or more thrusters failed the boat is under-actuated in the plane (rank B_r <
+3): `allocate_saturating` then falls back to a bounded least-squares fit (yaw residual
+weighted as the force at arm LT) and sets `saturated` whenever the demand is not met.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Iterable
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from autopilot.messages import ThrusterForces, Wrench
+
+N_THRUSTERS = 4
+# Unit vectors of a positive thruster force in body FLU (thesis figure 18).
+_THRUST_DIRECTIONS = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]]) / math.sqrt(2.0)
+# Signs of the thruster positions (x, y) in units of (Lxt, Lyt): 1 FS, 2 FP, 3 RS, 4 RP.
+_POSITION_SIGNS = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, -1.0], [-1.0, 1.0]])
+# Relative tolerance below which a constraint's sensitivity to translation is noise.
+_REL_EPS = 1e-12
+
+
+class AllocationError(ValueError):
+    """Bad allocation input or configuration; the message names the field at fault."""
+
+
+@dataclass(frozen=True, slots=True)
+class AllocationConfig:
+    """Thruster geometry and per-thruster force limits.
+
+    lxt_m, lyt_m: thruster offsets from G (*assumed* 0.263 m, model.md, giving the
+    thesis's LT = 0.372 m, table 1). f_max_n / f_min_n: forward / reverse limit of each
+    thruster (thesis: about +40 / -30 N; derive them from the battery voltage with
+    autopilot.thrust_curve.max_thrust_n / min_thrust_n when that matters).
+    """
+
+    lxt_m: float = 0.263
+    lyt_m: float = 0.263
+    f_max_n: float = 40.0
+    f_min_n: float = -30.0
+
+    def __post_init__(self) -> None:
+        for name in ("lxt_m", "lyt_m", "f_max_n", "f_min_n"):
+            value = getattr(self, name)
+            if not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise AllocationError(
+                    f"AllocationConfig.{name} must be a finite number, got {value!r}"
+                )
+        if self.lxt_m <= 0.0 or self.lyt_m <= 0.0:
+            raise AllocationError(
+                f"AllocationConfig.lxt_m/lyt_m must be > 0, got {self.lxt_m}, {self.lyt_m}"
+            )
+        # 0 strictly inside the limits: zero demand is reachable with zero thrust and the
+        # envelope fraction (a gauge of the feasible polytope) is well defined.
+        if not self.f_min_n < 0.0 < self.f_max_n:
+            raise AllocationError(
+                "AllocationConfig needs f_min_n < 0 < f_max_n, got "
+                f"f_min_n={self.f_min_n}, f_max_n={self.f_max_n}"
+            )
+
+    @property
+    def lt_m(self) -> float:
+        """Perpendicular moment arm LT = (Lxt + Lyt)/sqrt2 of every thruster [m]."""
+        return (self.lxt_m + self.lyt_m) / math.sqrt(2.0)
+
+
+DEFAULT_CONFIG = AllocationConfig()
+
+
+def configuration_matrix(lxt_m: float, lyt_m: float) -> np.ndarray:
+    """B (3x4) with tau = B f: columns are [direction; (r x direction)_z] per thruster."""
+    positions = _POSITION_SIGNS * np.array([lxt_m, lyt_m])
+    d = _THRUST_DIRECTIONS
+    moment = positions[:, 0] * d[:, 1] - positions[:, 1] * d[:, 0]
+    return np.vstack([d[:, 0], d[:, 1], moment])
+
+
+@dataclass(frozen=True, eq=False)
+class _Solver:
+    """Everything about one (config, failed set) that does not depend on tau."""
+
+    active: np.ndarray  # indices of working thrusters
+    B: np.ndarray  # full 3x4 configuration matrix
+    B_active: np.ndarray  # 3 x m
+    P: np.ndarray  # m x 3: tau -> particular solution (B^+ or B_3^-1)
+    G: np.ndarray | None  # k x 3, feasible set G tau <= h (None: under-actuated)
+    h: np.ndarray | None
+    f_min_n: float
+    f_max_n: float
+    lt_m: float
+
+    @property
+    def has_null_space(self) -> bool:
+        return self.active.size == N_THRUSTERS
+
+
+def _normalise_failed(failed: Iterable[int]) -> tuple[int, ...]:
+    if isinstance(failed, tuple) and not failed:
+        return ()  # the common case, kept cheap for the 100 Hz loop
+    out = set()
+    for index in failed:
+        if isinstance(index, bool) or not isinstance(index, numbers.Integral):
+            raise AllocationError(f"failed thruster index must be an int 0..3, got {index!r}")
+        if not 0 <= int(index) < N_THRUSTERS:
+            raise AllocationError(f"failed thruster index must be in 0..3, got {index}")
+        out.add(int(index))
+    return tuple(sorted(out))
+
+
+@lru_cache(maxsize=64)
+def _solver(cfg: AllocationConfig, failed: tuple[int, ...]) -> _Solver:
+    B = configuration_matrix(cfg.lxt_m, cfg.lyt_m)
+    active = np.array([i for i in range(N_THRUSTERS) if i not in failed], dtype=int)
+    B_active = B[:, active]
+    m = active.size
+    G = h = None
+    if m == 0:
+        P = np.zeros((0, 3))
+    else:
+        P = np.linalg.pinv(B_active)
+    if m == N_THRUSTERS:
+        rows = [P[i] - P[j] for i in range(m) for j in range(m) if i != j]
+        G = np.array(rows)
+        h = np.full(len(rows), cfg.f_max_n - cfg.f_min_n)
+    elif m == 3:
+        P = np.linalg.inv(B_active)
+        G = np.vstack([P, -P])
+        h = np.concatenate([np.full(3, cfg.f_max_n), np.full(3, -cfg.f_min_n)])
+    return _Solver(active, B, B_active, P, G, h, cfg.f_min_n, cfg.f_max_n, cfg.lt_m)
+
+
+def _as_tau(tau: np.ndarray | Wrench | Iterable[float]) -> np.ndarray:
+    if isinstance(tau, Wrench):
+        arr = tau.as_array()
+    else:
+        arr = np.asarray(tau, dtype=float)
+    if arr.shape != (3,):
+        raise AllocationError(f"tau must be [X_n, Y_n, N_nm] (shape (3,)), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise AllocationError(f"tau must be finite, got {arr}")
+    return arr
+
+
+def _full_forces(solver: _Solver, f_active: np.ndarray) -> np.ndarray:
+    f = np.zeros(N_THRUSTERS)
+    f[solver.active] = f_active
+    return f
+
+
+def allocate_pinv(
+    tau: np.ndarray | Wrench | Iterable[float],
+    cfg: AllocationConfig = DEFAULT_CONFIG,
+    failed: Iterable[int] = (),
+) -> ThrusterForces:
+    """Thesis allocation f = B^+ tau (Moore-Penrose), limits ignored.
+
+    Failed thrusters are dropped from B (their f = 0) and the pseudo-inverse of the
+    remaining columns is used. `saturated` reports whether the result breaks the
+    limits, which the thesis assumes never happens; `scale` is always 1.
+    """
+    tau = _as_tau(tau)
+    solver = _solver(cfg, _normalise_failed(failed))
+    f = _full_forces(solver, solver.P @ tau)
+    saturated = bool(np.any(f > cfg.f_max_n) or np.any(f < cfg.f_min_n))
+    return ThrusterForces(f_n=f, saturated=saturated, scale=1.0, tau_achieved=solver.B @ f)
+
+
+def _envelope_fraction_polytope(solver: _Solver, tau: np.ndarray) -> float:
+    return max(0.0, float(np.max((solver.G @ tau) / solver.h)))
+
+
+def _forces_in_envelope(solver: _Solver, tau: np.ndarray) -> np.ndarray:
+    """Active forces for a tau inside the envelope (min sum f^2 over the null space)."""
+    a = solver.P @ tau
+    if solver.has_null_space:
+        lo = solver.f_min_n - a.min()
+        hi = solver.f_max_n - a.max()
+        # lo > hi only by rounding on the boundary: take the midpoint of the sliver.
+        lam = min(max(0.0, lo), hi) if lo <= hi else 0.5 * (lo + hi)
+        a = a + lam
+    # Guard against rounding on the boundary: the limits are never exceeded.
+    return np.clip(a, solver.f_min_n, solver.f_max_n)
+
+
+def allocate_saturating(
+    tau: np.ndarray | Wrench | Iterable[float],
+    cfg: AllocationConfig = DEFAULT_CONFIG,
+    failed: Iterable[int] = (),
+) -> ThrusterForces:
+    """Saturation-aware, fault-tolerant allocation (module docstring: priority rules).
+
+    Meets tau exactly whenever some f within [f_min_n, f_max_n] does (using the null
+    space with four thrusters, the unique solution with three). Otherwise keeps as
+    much of the yaw moment as fits, then scales [X, Y] by the largest factor that
+    fits beside it, direction preserved. `scale` is the smallest factor applied to any
+    component (1.0 = demand met), `saturated` is True when the demand had to be scaled.
+    """
+    tau = _as_tau(tau)
+    solver = _solver(cfg, _normalise_failed(failed))
+    if solver.G is None:
+        return _allocate_underactuated(solver, tau)
+    G, h = solver.G, solver.h
+    c = G[:, 2] * tau[2]  # constraint load per unit of kept yaw moment
+    d = G[:, :2] @ tau[:2]  # constraint load per unit of kept translation
+    if np.all(c + d <= h):
+        yaw_scale = translation_scale = 1.0
+    else:
+        d_tol = _REL_EPS * float(np.max(np.abs(G[:, :2]))) * (abs(tau[0]) + abs(tau[1]))
+        yaw_scale, translation_scale = _priority_scales(c, d, h, d_tol)
+    tau_cmd = np.array([translation_scale * tau[0], translation_scale * tau[1], yaw_scale * tau[2]])
+    f = _full_forces(solver, _forces_in_envelope(solver, tau_cmd))
+    scale = min(yaw_scale, translation_scale)
+    return ThrusterForces(f_n=f, saturated=scale < 1.0, scale=scale, tau_achieved=solver.B @ f)
+
+
+def _priority_scales(
+    c: np.ndarray, d: np.ndarray, h: np.ndarray, d_tol: float
+) -> tuple[float, float]:
+    """Lexicographic max of (s, k) in [0, 1]^2 subject to s c + k d <= h, exactly.
+
+    s scales the yaw moment, k the translation. For a fixed s, each row with d > 0 caps
+    k <= (h - s c)/d and each row with d < 0 floors it, so s is feasible iff every floor
+    (including k >= 0) stays below every cap (including k <= 1): one linear inequality
+    in s per (floor, cap) pair, all holding at s = 0 because h > 0. The largest s is the
+    smallest crossing; k is then the lowest cap at that s.
+    """
+    up = d > d_tol
+    down = d < -d_tol
+    flat = ~(up | down)
+    cap0 = np.concatenate([[1.0], h[up] / d[up]])
+    cap1 = np.concatenate([[0.0], -c[up] / d[up]])
+    floor0 = np.concatenate([[0.0], h[down] / d[down]])
+    floor1 = np.concatenate([[0.0], -c[down] / d[down]])
+    alpha = floor0[:, None] - cap0[None, :]  # < 0: feasible at s = 0
+    beta = floor1[:, None] - cap1[None, :]
+    s = 1.0
+    rising = beta > 0.0
+    if np.any(rising):
+        s = min(s, float(np.min(-alpha[rising] / beta[rising])))
+    yaw_only = flat & (c > 0.0)
+    if np.any(yaw_only):
+        s = min(s, float(np.min(h[yaw_only] / c[yaw_only])))
+    s = max(s, 0.0)
+    k = float(np.min(cap0 + cap1 * s))
+    return s, min(max(k, 0.0), 1.0)
+
+
+def _allocate_underactuated(solver: _Solver, tau: np.ndarray) -> ThrusterForces:
+    """Two or more thrusters failed: bounded least squares, yaw weighted by 1/LT."""
+    if solver.active.size == 0:
+        f = np.zeros(N_THRUSTERS)
+    else:
+        weights = np.array([1.0, 1.0, 1.0 / solver.lt_m])
+        A = solver.B_active * weights[:, None]
+        result = lsq_linear(A, tau * weights, bounds=(solver.f_min_n, solver.f_max_n))
+        f = _full_forces(solver, np.clip(result.x, solver.f_min_n, solver.f_max_n))
+    tau_achieved = solver.B @ f
+    tau_sq = float(tau @ tau)
+    scale = 1.0 if tau_sq == 0.0 else min(1.0, max(0.0, float(tau_achieved @ tau) / tau_sq))
+    met = np.allclose(tau_achieved, tau, rtol=1e-9, atol=1e-9)
+    return ThrusterForces(
+        f_n=f, saturated=not met, scale=1.0 if met else scale, tau_achieved=tau_achieved
+    )
+
+
+def thrust_envelope_fraction(
+    tau: np.ndarray | Wrench | Iterable[float],
+    cfg: AllocationConfig = DEFAULT_CONFIG,
+    failed: Iterable[int] = (),
+) -> float:
+    """Smallest s >= 0 with tau/s feasible: 1.0 on the envelope's boundary, > 1 outside.
+
+    Used to check a reference's feedforward wrench before flying it. Returns inf for a
+    demand the working thrusters cannot produce at any scale (under-actuated case).
+    """
+    tau = _as_tau(tau)
+    solver = _solver(cfg, _normalise_failed(failed))
+    if solver.G is not None:
+        return _envelope_fraction_polytope(solver, tau)
+    if not np.any(tau):
+        return 0.0
+    if solver.active.size == 0:
+        return math.inf
+    f = solver.P @ tau
+    if not np.allclose(solver.B_active @ f, tau, rtol=1e-9, atol=1e-12):
+        return math.inf
+    return max(0.0, float(np.max(np.maximum(f / solver.f_max_n, f / solver.f_min_n))))

@@ -1,0 +1,472 @@
+"""Autopilot parameters: the table, the store, and the MAVLink parameter protocol.
+
+Why three pieces:
+- `load_param_table` reads `data/params.toml` once at start and validates every field,
+  so nothing downstream re-checks names, types or ranges.
+- `ParamStore` owns the values: constant count, stable indices, range-checked `set`
+  that refuses (keeping the old value) instead of clamping, persistence to a file, and
+  change listeners so the control loop can react to a new gain without polling.
+- `ParamProtocol` is a socket-free state machine for the MAVLink parameter protocol
+  (https://mavlink.io/en/services/parameter.html): it takes a received pymavlink
+  message plus a monotonic wall time and returns messages to send; `tick(now)` paces
+  a PARAM_REQUEST_LIST stream so a ground station on a slow link is not flooded.
+
+Indices: a parameter's index is its position in the table sorted by name (ASCII). That
+is independent of the order of the TOML file, constant for the life of a process and
+identical across restarts with the same table. Adding a parameter shifts the indices of
+the names after it, which is why clients re-read the list after a firmware change.
+
+Encoding: floats travel as MAV_PARAM_TYPE_REAL32, integers as MAV_PARAM_TYPE_INT32 with
+ArduPilot's PARAM_ENCODE_C_CAST convention (the integer is converted to a float value,
+not bit-copied). Integers are therefore exact up to 2**24, which the table's ranges
+respect.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import struct
+import tempfile
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+DEFAULT_TABLE_PATH = Path(__file__).parent / "data" / "params.toml"
+
+PARAM_ID_MAX_LEN = 16  # MAVLink param_id is char[16], not necessarily null-terminated
+STATUSTEXT_MAX_LEN = 50  # MAVLink STATUSTEXT text is char[50]
+_INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
+_C_CAST_EXACT_INT = 2**24  # float32 holds every integer up to this magnitude exactly
+_NAME_RE = re.compile(r"^[A-Z][A-Z0-9_]*$")
+_REQUIRED_KEYS = ("type", "default", "min", "max", "unit", "description")
+_OPTIONAL_KEYS = ("source",)
+
+ParamValue = float | int
+ChangeListener = Callable[[str, ParamValue, ParamValue], None]
+
+
+class ParamTableError(ValueError):
+    """The parameter table file is malformed; the message names file, parameter, field."""
+
+
+class ParamFileError(ValueError):
+    """The persisted-values file is malformed; the message names the file and entry."""
+
+
+class ParamRangeError(ValueError):
+    """A set was refused; the old value is kept. The message states the allowed range."""
+
+
+class UnknownParamError(KeyError):
+    """No parameter with that name or index."""
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSpec:
+    """One row of the parameter table (validated)."""
+
+    name: str
+    type: str  # "float" or "int"
+    default: ParamValue
+    min: ParamValue
+    max: ParamValue
+    unit: str
+    description: str
+    source: str = ""
+
+    @property
+    def mav_type(self) -> int:
+        """MAV_PARAM_TYPE used on the wire."""
+        if self.type == "int":
+            return mavlink.MAV_PARAM_TYPE_INT32
+        return mavlink.MAV_PARAM_TYPE_REAL32
+
+    def range_text(self) -> str:
+        """Human-readable inclusive range with unit, e.g. '0..60 N'."""
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{self.min:g}..{self.max:g}{unit}"
+
+
+def _float32(value: float) -> float:
+    """Round to the nearest IEEE single, the precision PARAM_VALUE carries."""
+    return struct.unpack("<f", struct.pack("<f", value))[0]
+
+
+def _check_number(where: str, field: str, value: Any, kind: str) -> ParamValue:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParamTableError(f"{where}.{field}: expected a number, got {value!r}")
+    if kind == "int":
+        if not isinstance(value, int):
+            raise ParamTableError(f"{where}.{field}: type is int but value {value!r} is not")
+        if not (-_C_CAST_EXACT_INT <= value <= _C_CAST_EXACT_INT):
+            raise ParamTableError(
+                f"{where}.{field}: {value} is outside +-2**24, not exact as a C-cast float"
+            )
+        return int(value)
+    if not math.isfinite(value):
+        raise ParamTableError(f"{where}.{field}: {value!r} is not finite")
+    return float(value)
+
+
+def _parse_spec(path: Path, name: str, row: Any) -> ParamSpec:
+    where = f"{path}: [{name}]"
+    if len(name) > PARAM_ID_MAX_LEN:
+        raise ParamTableError(f"{where}: name has {len(name)} characters, max {PARAM_ID_MAX_LEN}")
+    if not _NAME_RE.match(name):
+        raise ParamTableError(f"{where}: name must be upper-case letters, digits, underscore")
+    if not isinstance(row, dict):
+        raise ParamTableError(f"{where}: expected a table of fields")
+    for key in _REQUIRED_KEYS:
+        if key not in row:
+            raise ParamTableError(f"{where}.{key}: missing")
+    for key in row:
+        if key not in _REQUIRED_KEYS and key not in _OPTIONAL_KEYS:
+            raise ParamTableError(f"{where}.{key}: unknown field")
+    kind = row["type"]
+    if kind not in ("float", "int"):
+        raise ParamTableError(f"{where}.type: must be 'float' or 'int', got {kind!r}")
+    default = _check_number(where, "default", row["default"], kind)
+    lo = _check_number(where, "min", row["min"], kind)
+    hi = _check_number(where, "max", row["max"], kind)
+    if lo > hi:
+        raise ParamTableError(f"{where}.min: {lo} is greater than max {hi}")
+    if not (lo <= default <= hi):
+        raise ParamTableError(f"{where}.default: {default} is outside {lo}..{hi}")
+    for key in ("unit", "description", "source"):
+        if key in row and not isinstance(row[key], str):
+            raise ParamTableError(f"{where}.{key}: expected a string")
+    if not row["description"].strip():
+        raise ParamTableError(f"{where}.description: empty")
+    return ParamSpec(
+        name=name,
+        type=kind,
+        default=default,
+        min=lo,
+        max=hi,
+        unit=row["unit"],
+        description=row["description"],
+        source=row.get("source", ""),
+    )
+
+
+def load_param_table(path: Path | str = DEFAULT_TABLE_PATH) -> list[ParamSpec]:
+    """Read and validate a parameter table TOML file; returns specs sorted by name.
+
+    Raises ParamTableError naming the file, the parameter and the field at fault.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except OSError as exc:
+        raise ParamTableError(f"{path}: cannot read: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamTableError(f"{path}: invalid TOML: {exc}") from exc
+    if not data:
+        raise ParamTableError(f"{path}: no parameters defined")
+    specs = [_parse_spec(path, name, row) for name, row in data.items()]
+    return sorted(specs, key=lambda s: s.name)
+
+
+class ParamStore:
+    """Current parameter values with range-checked set, persistence and listeners.
+
+    Persistence: only values that differ from the table default are written (as
+    ArduPilot does), as a flat TOML file `NAME = value`, replaced atomically (temp file
+    + fsync + rename) on every change so a crash never leaves a half-written file.
+    On start, a persisted name that is no longer in the table, or a value now outside
+    the table's range, is skipped and listed in `load_warnings` (the vehicle must still
+    boot after a table change); a file that does not parse raises ParamFileError.
+    """
+
+    def __init__(self, specs: list[ParamSpec], persist_path: Path | str | None = None):
+        if not specs:
+            raise ValueError("ParamStore needs at least one parameter spec")
+        ordered = sorted(specs, key=lambda s: s.name)
+        names = [s.name for s in ordered]
+        if len(set(names)) != len(names):
+            raise ValueError("duplicate parameter names in specs")
+        self._specs: dict[str, ParamSpec] = {s.name: s for s in ordered}
+        self._names: tuple[str, ...] = tuple(names)
+        self._index: dict[str, int] = {n: i for i, n in enumerate(names)}
+        self._values: dict[str, ParamValue] = {s.name: s.default for s in ordered}
+        self._listeners: list[ChangeListener] = []
+        self.persist_path = Path(persist_path) if persist_path is not None else None
+        self.load_warnings: list[str] = []
+        if self.persist_path is not None and self.persist_path.exists():
+            self._load_persisted(self.persist_path)
+
+    @classmethod
+    def from_table(
+        cls, table_path: Path | str = DEFAULT_TABLE_PATH, persist_path: Path | str | None = None
+    ) -> ParamStore:
+        """Load the table file and the persisted values (if the file exists)."""
+        return cls(load_param_table(table_path), persist_path)
+
+    # --- lookup -------------------------------------------------------------------
+    @property
+    def count(self) -> int:
+        """Number of parameters (constant for the store's lifetime)."""
+        return len(self._names)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Parameter names in index order."""
+        return self._names
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._specs
+
+    def spec(self, name: str) -> ParamSpec:
+        try:
+            return self._specs[name]
+        except KeyError:
+            raise UnknownParamError(name) from None
+
+    def index_of(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise UnknownParamError(name) from None
+
+    def name_at(self, index: int) -> str:
+        if not 0 <= index < len(self._names):
+            raise UnknownParamError(f"index {index} (count {len(self._names)})")
+        return self._names[index]
+
+    def get(self, name: str) -> ParamValue:
+        self.spec(name)
+        return self._values[name]
+
+    def __getitem__(self, name: str) -> ParamValue:
+        return self.get(name)
+
+    def values(self) -> dict[str, ParamValue]:
+        """A copy of all current values."""
+        return dict(self._values)
+
+    # --- change -------------------------------------------------------------------
+    def coerce(self, name: str, value: float) -> ParamValue:
+        """Check `value` against the spec and return it as stored; raise if refused.
+
+        Float bounds are compared at float32 precision: a client that echoes the
+        PARAM_VALUE it received for the maximum (float32-rounded) must not be refused.
+        """
+        spec = self.spec(name)
+        if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value):
+            raise ParamRangeError(f"{name}: {value!r} is not a number; range {spec.range_text()}")
+        if spec.type == "int":
+            if not float(value).is_integer():
+                raise ParamRangeError(
+                    f"{name}: {value:g} is not an integer; range {spec.range_text()}"
+                )
+            stored: ParamValue = int(value)
+        else:
+            stored = float(value)
+            if _float32(stored) == _float32(spec.min):
+                stored = spec.min
+            elif _float32(stored) == _float32(spec.max):
+                stored = spec.max
+        if not (spec.min <= stored <= spec.max):
+            raise ParamRangeError(f"{name}: {value:g} outside range {spec.range_text()}")
+        return stored
+
+    def set(self, name: str, value: float) -> ParamValue:
+        """Set a parameter; returns the stored value.
+
+        Refusal (ParamRangeError) leaves the old value in place. A real change is
+        persisted before listeners run, so a listener may read the file.
+        """
+        stored = self.coerce(name, value)
+        old = self._values[name]
+        if stored == old and type(stored) is type(old):
+            return old
+        self._values[name] = stored
+        if self.persist_path is not None:
+            self.save(self.persist_path)
+        for listener in list(self._listeners):
+            listener(name, old, stored)
+        return stored
+
+    def add_listener(self, listener: ChangeListener) -> None:
+        """Call `listener(name, old_value, new_value)` after every change."""
+        self._listeners.append(listener)
+
+    def remove_listener(self, listener: ChangeListener) -> None:
+        self._listeners.remove(listener)
+
+    # --- persistence --------------------------------------------------------------
+    def save(self, path: Path | str) -> None:
+        """Atomically write the non-default values to `path` (TOML)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lines = ["# RoboBoat autopilot parameters that differ from the table default\n"]
+        for name in self._names:
+            value = self._values[name]
+            if value != self._specs[name].default:
+                lines.append(f"{name} = {value!r}\n")
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.writelines(lines)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    def _load_persisted(self, path: Path) -> None:
+        try:
+            with path.open("rb") as f:
+                data = tomllib.load(f)
+        except tomllib.TOMLDecodeError as exc:
+            raise ParamFileError(f"{path}: invalid TOML: {exc}") from exc
+        for name, value in data.items():
+            if name not in self._specs:
+                self.load_warnings.append(f"{path}: {name}: not in the parameter table, ignored")
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParamFileError(f"{path}: {name}: expected a number, got {value!r}")
+            try:
+                self._values[name] = self.coerce(name, value)
+            except ParamRangeError as exc:
+                self.load_warnings.append(f"{path}: {exc}; default kept")
+
+
+def _statustext(severity: int, text: str) -> mavlink.MAVLink_statustext_message:
+    return mavlink.MAVLink_statustext_message(severity, text[:STATUSTEXT_MAX_LEN].encode())
+
+
+def _decode_param_id(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+class ParamProtocol:
+    """MAVLink parameter protocol server, without sockets.
+
+    `handle(msg, now)` accepts PARAM_REQUEST_LIST, PARAM_REQUEST_READ and PARAM_SET
+    (others return []); `tick(now)` returns the next paced chunk of a list stream and
+    PARAM_VALUEs for changes made by other code (the loop, a command), which ArduPilot
+    also broadcasts. Every returned message is ready for `mav.send(msg)`.
+    """
+
+    MESSAGE_TYPES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
+
+    def __init__(
+        self,
+        store: ParamStore,
+        sysid: int = 1,
+        compid: int = 1,
+        chunk_size: int = 10,
+        chunk_period_s: float = 0.02,
+    ):
+        if chunk_size < 1 or chunk_period_s < 0:
+            raise ValueError("chunk_size must be >= 1 and chunk_period_s >= 0")
+        self.store = store
+        self.sysid = sysid
+        self.compid = compid
+        self.chunk_size = chunk_size
+        self.chunk_period_s = chunk_period_s
+        self._stream_next: int | None = None
+        self._stream_due_s = 0.0
+        self._answering: str | None = None
+        self._changed: list[str] = []
+        store.add_listener(self._on_change)
+
+    @property
+    def streaming(self) -> bool:
+        """True while a PARAM_REQUEST_LIST stream is still being sent."""
+        return self._stream_next is not None
+
+    def param_value_msg(self, name: str) -> mavlink.MAVLink_param_value_message:
+        """PARAM_VALUE for `name` with its current value, count and index."""
+        spec = self.store.spec(name)
+        return mavlink.MAVLink_param_value_message(
+            name.encode("ascii"),
+            float(self.store.get(name)),  # C-cast: integers travel as their float value
+            spec.mav_type,
+            self.store.count,
+            self.store.index_of(name),
+        )
+
+    def _for_us(self, msg: Any) -> bool:
+        return msg.target_system in (0, self.sysid) and msg.target_component in (0, self.compid)
+
+    def handle(self, msg: Any, now: float) -> list[Any]:
+        """Process one received message; returns the messages to send."""
+        kind = msg.get_type()
+        if kind not in self.MESSAGE_TYPES or not self._for_us(msg):
+            return []
+        if kind == "PARAM_REQUEST_LIST":
+            self._stream_next = 0
+            self._stream_due_s = now
+            return self._stream_chunk(now)
+        if kind == "PARAM_REQUEST_READ":
+            return self._handle_read(msg)
+        return self._handle_set(msg)
+
+    def tick(self, now: float) -> list[Any]:
+        """Send what is due: the next list chunk and broadcasts of other changes."""
+        out = [self.param_value_msg(n) for n in self._changed]
+        self._changed.clear()
+        out.extend(self._stream_chunk(now))
+        return out
+
+    def _stream_chunk(self, now: float) -> list[Any]:
+        if self._stream_next is None or now < self._stream_due_s:
+            return []
+        start = self._stream_next
+        stop = min(start + self.chunk_size, self.store.count)
+        out = [self.param_value_msg(self.store.name_at(i)) for i in range(start, stop)]
+        self._stream_next = stop if stop < self.store.count else None
+        self._stream_due_s = now + self.chunk_period_s
+        return out
+
+    def _handle_read(self, msg: Any) -> list[Any]:
+        index = int(msg.param_index)
+        if index >= 0:
+            if index >= self.store.count:
+                return [
+                    _statustext(
+                        mavlink.MAV_SEVERITY_WARNING,
+                        f"Param index {index} unknown (count {self.store.count})",
+                    )
+                ]
+            return [self.param_value_msg(self.store.name_at(index))]
+        name = _decode_param_id(msg.param_id)
+        if name not in self.store:
+            return [_statustext(mavlink.MAV_SEVERITY_WARNING, f"Unknown param {name}")]
+        return [self.param_value_msg(name)]
+
+    def _handle_set(self, msg: Any) -> list[Any]:
+        name = _decode_param_id(msg.param_id)
+        if name not in self.store:
+            return [_statustext(mavlink.MAV_SEVERITY_WARNING, f"Unknown param {name}")]
+        out: list[Any] = []
+        self._answering = name
+        try:
+            self.store.set(name, float(msg.param_value))
+        except ParamRangeError:
+            spec = self.store.spec(name)
+            text = f"{name} {float(msg.param_value):g} refused: range {spec.range_text()}"
+            if len(text) > STATUSTEXT_MAX_LEN:
+                text = f"{name} refused: range {spec.range_text()}"
+            out.append(_statustext(mavlink.MAV_SEVERITY_WARNING, text))
+        finally:
+            self._answering = None
+        # Always answered with the current value: the new one, or the old one if refused.
+        out.insert(0, self.param_value_msg(name))
+        return out
+
+    def _on_change(self, name: str, _old: ParamValue, _new: ParamValue) -> None:
+        if name != self._answering and name not in self._changed:
+            self._changed.append(name)

@@ -1,0 +1,214 @@
+"""Decentralised PID per planar DOF (x, y, psi) in the inertial frame (thesis sec 7.3-7.4).
+
+tau_i = Kp*e + Ki*int(e) + Kd*e_dot with e = eta_d - eta (psi error the shortest signed
+angle) and e_dot = eta_d_dot - eta_dot from the reference's *analytic* derivative: the
+thesis's tracking depends on the Kd*eta_d_dot term (about 1 kN in sim 1), which a
+derivative on measurement would drop. Only step setpoints (Reference.is_step), which
+have no derivative, take the derivative on measurement (no derivative kick).
+
+The inertial force is rotated into body axes by -psi (the moment is unchanged), so the
+output is the body wrench the allocator expects.
+
+Anti-windup: the allocator knows what the thrusters could deliver, the PID does not.
+After each allocation the loop calls ``feedback_saturation(tau_demanded, tau_achieved)``;
+for the next step the PID then
+
+* CONDITIONAL: does not integrate in a DOF whose demand was cut, when the integration
+  would push further in the direction that was cut (conditional integration);
+* BACK_CALCULATION: the same, and also unwinds the stored integral toward zero at the
+  rate (tau_achieved - tau_demanded)/T_t (Astrom's tracking time T_t = sqrt(Kd/Ki) by
+  default). The unwinding never drives the integral through zero, because with the huge
+  thesis gains the cut part can be kilonewtons, and full back-calculation would wind the
+  integral up in the opposite direction instead.
+
+The integral is stored as a force (Ki already applied), so changing Ki at run time (a
+MAVLink parameter later) does not bump the output; each DOF also has a hard clamp.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from autopilot.frames import body_to_inertial, inertial_to_body, wrap_pi
+from autopilot.gains import DOFS, AxisGains, Gains
+from autopilot.messages import Reference, VehicleState, Wrench
+
+
+class AntiWindup(enum.Enum):
+    NONE = "none"
+    CONDITIONAL = "conditional"
+    BACK_CALCULATION = "back_calculation"
+
+
+@dataclass(frozen=True, slots=True)
+class PidConfig:
+    """Loop settings that are not gains. Units: limits in N, N, N*m; times in s."""
+
+    rate_hz: float = 100.0
+    integrator_limit: tuple[float, float, float] = (math.inf, math.inf, math.inf)
+    anti_windup: AntiWindup = AntiWindup.BACK_CALCULATION
+    tracking_time_s: float | None = None  # None: sqrt(Kd/Ki) per DOF
+    # A DOF counts as saturated when demanded - achieved exceeds this (N, N, N*m): the
+    # allocator's least squares leaves round-off that must not freeze the integrator.
+    saturation_tol: tuple[float, float, float] = (1e-3, 1e-3, 1e-4)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
+            raise ValueError(f"PidConfig.rate_hz must be positive, got {self.rate_hz!r}")
+        if len(self.integrator_limit) != 3 or any(
+            not (lim > 0.0) for lim in self.integrator_limit
+        ):
+            raise ValueError(
+                f"PidConfig.integrator_limit must be three positive values (N, N, N*m), "
+                f"got {self.integrator_limit!r}"
+            )
+        if self.tracking_time_s is not None and not (
+            math.isfinite(self.tracking_time_s) and self.tracking_time_s > 0.0
+        ):
+            raise ValueError(
+                f"PidConfig.tracking_time_s must be positive or None, got {self.tracking_time_s!r}"
+            )
+        if len(self.saturation_tol) != 3 or any(not (t >= 0.0) for t in self.saturation_tol):
+            raise ValueError(
+                f"PidConfig.saturation_tol must be three non-negative values, "
+                f"got {self.saturation_tol!r}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class PidTerms:
+    """What the last update computed, inertial frame [x, y, psi] (for logs and tests)."""
+
+    e: np.ndarray  # m, m, rad
+    e_dot: np.ndarray  # m/s, m/s, rad/s
+    p: np.ndarray  # N, N, N*m
+    i: np.ndarray
+    d: np.ndarray
+    tau_inertial: np.ndarray  # p + i + d
+
+
+def _as_array(tau: Wrench | np.ndarray) -> np.ndarray:
+    arr = tau.as_array() if isinstance(tau, Wrench) else np.asarray(tau, dtype=float)
+    if arr.shape != (3,):
+        raise ValueError(f"wrench must be [X, Y, N], got shape {arr.shape}")
+    return arr
+
+
+class DecentralisedPid:
+    """Three independent PIDs on inertial x, y and psi; output in body axes."""
+
+    def __init__(self, gains: Gains, config: PidConfig | None = None) -> None:
+        self._gains = gains
+        self.config = config if config is not None else PidConfig()
+        self._integral = np.zeros(3)  # N, N, N*m
+        self._unmet = np.zeros(3)  # inertial demanded - achieved from the last allocation
+        self._psi_last = 0.0
+        self.last_terms: PidTerms | None = None
+
+    # -- gains (run-time settable) ----------------------------------------------------
+    @property
+    def gains(self) -> Gains:
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: Gains) -> None:
+        self._gains = gains
+
+    def set_gain(self, name: str, value: float) -> None:
+        """Set one gain by its parameter name, e.g. ``set_gain("kp_x", 4477.0)``."""
+        term, _, dof = name.partition("_")
+        if term not in ("kp", "ki", "kd") or dof not in DOFS:
+            raise ValueError(f"unknown gain {name!r}; expected kp|ki|kd _ x|y|psi")
+        if not math.isfinite(value):
+            raise ValueError(f"gain {name} must be finite, got {value!r}")
+        axis: AxisGains = replace(self._gains.axis(dof), **{term: float(value)})
+        self._gains = replace(self._gains, **{dof: axis})
+
+    @property
+    def integral(self) -> np.ndarray:
+        """Stored integral action Ki*int(e) per DOF, N, N, N*m (a copy)."""
+        return self._integral.copy()
+
+    def reset(self) -> None:
+        """Forget the integral and any saturation report (new mission, mode change)."""
+        self._integral[:] = 0.0
+        self._unmet[:] = 0.0
+        self.last_terms = None
+
+    # -- loop -------------------------------------------------------------------------
+    def _tracking_time_s(self) -> np.ndarray:
+        if self.config.tracking_time_s is not None:
+            return np.full(3, self.config.tracking_time_s)
+        ki, kd = self._gains.ki, self._gains.kd
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tt = np.sqrt(np.abs(kd) / np.abs(ki))
+        # Without Ki or Kd fall back to one control period (fast unwinding).
+        return np.where(np.isfinite(tt) & (tt > 0.0), tt, 1.0 / self.config.rate_hz)
+
+    def _integrate(self, e: np.ndarray, dt: float) -> None:
+        increment = self._gains.ki * e * dt
+        mode = self.config.anti_windup
+        if mode is not AntiWindup.NONE:
+            # Conditional integration: do not grow the integral toward a cut demand.
+            cut = (self._unmet != 0.0) & (np.sign(increment) == np.sign(self._unmet))
+            increment = np.where(cut, 0.0, increment)
+        integral = self._integral + increment
+        if mode is AntiWindup.BACK_CALCULATION:
+            unwind = -self._unmet * dt / self._tracking_time_s()
+            unwound = integral + unwind
+            # Only unwind: never push the integral through zero.
+            opposing = unwind * integral < 0.0
+            crossed = unwound * integral < 0.0
+            integral = np.where(opposing, np.where(crossed, 0.0, unwound), integral)
+        lim = np.asarray(self.config.integrator_limit)
+        self._integral = np.clip(integral, -lim, lim)
+
+    def update(self, ref: Reference, state: VehicleState, dt: float | None = None) -> Wrench:
+        """One control step: reference + state -> body wrench [X, Y, N]."""
+        dt = 1.0 / self.config.rate_hz if dt is None else dt
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"PID update: dt must be positive, got {dt!r}")
+        e = np.array(
+            [ref.x_m - state.x_m, ref.y_m - state.y_m, wrap_pi(ref.psi_rad - state.psi_rad)]
+        )
+        eta_dot = np.array([state.vx_mps, state.vy_mps, state.r_radps])
+        if ref.is_step:
+            e_dot = -eta_dot  # a step has no derivative: derivative on measurement
+        else:
+            e_dot = np.array([ref.vx_mps, ref.vy_mps, ref.r_radps]) - eta_dot
+
+        self._integrate(e, dt)
+        self._unmet = np.zeros(3)  # consumed: the next allocation reports afresh
+
+        p = self._gains.kp * e
+        d = self._gains.kd * e_dot
+        tau = p + self._integral + d
+        self.last_terms = PidTerms(e, e_dot, p, self._integral.copy(), d, tau)
+        self._psi_last = state.psi_rad
+        X, Y = inertial_to_body(tau[0], tau[1], state.psi_rad)
+        return Wrench(X, Y, float(tau[2]))
+
+    def feedback_saturation(
+        self,
+        tau_demanded: Wrench | np.ndarray,
+        tau_achieved: Wrench | np.ndarray,
+        saturated: bool | None = None,
+    ) -> None:
+        """Tell the PID what the allocator could not deliver (body-axis wrenches).
+
+        tau_demanded is what was sent to the allocator (PID plus any feedforward), and
+        tau_achieved what the thrusters will produce (ThrusterForces.tau_achieved).
+        ``saturated=False`` from the allocator clears the report regardless of round-off.
+        """
+        if saturated is False:
+            self._unmet = np.zeros(3)
+            return
+        unmet_b = _as_array(tau_demanded) - _as_array(tau_achieved)
+        ux, uy = body_to_inertial(unmet_b[0], unmet_b[1], self._psi_last)
+        unmet = np.array([ux, uy, unmet_b[2]])
+        tol = np.asarray(self.config.saturation_tol)
+        self._unmet = np.where(np.abs(unmet) > tol, unmet, 0.0)

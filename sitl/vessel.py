@@ -1,0 +1,212 @@
+"""Load and validate the vessel file (TOML): the simulator's only source of constants.
+
+The file is data, validated once here against SCHEMA (type, unit, range); physics code
+never re-checks it. Every entry carries a `source` so a reader can trace each number
+to the thesis, the T200 data file, or an explicit assumption. Loading is all-or-nothing:
+any error raises VesselFileError naming the file and the field, and no Vessel exists.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+
+class VesselFileError(ValueError):
+    """A vessel file is missing a field, has a wrong type/unit, or a value out of range."""
+
+
+@dataclass(frozen=True, slots=True)
+class Spec:
+    """What a vessel-file entry must be: unit string, closed range, and kind."""
+
+    unit: str
+    lo: float
+    hi: float
+    kind: type = float
+
+
+_INF = math.inf
+
+# "section.key" -> Spec. The ranges are sanity bounds (a typo guard), not design limits.
+SCHEMA: dict[str, Spec] = {
+    "rigid_body.mass_kg": Spec("kg", 1.0, 1000.0),
+    "rigid_body.I11_kgm2": Spec("kg*m^2", 0.01, 1000.0),
+    "rigid_body.I22_kgm2": Spec("kg*m^2", 0.01, 1000.0),
+    "rigid_body.I33_kgm2": Spec("kg*m^2", 0.01, 1000.0),
+    "rigid_body.length_m": Spec("m", 0.1, 50.0),
+    "rigid_body.beam_m": Spec("m", 0.1, 50.0),
+    "rigid_body.height_m": Spec("m", 0.05, 50.0),
+    "rigid_body.g_to_waterline_m": Spec("m", -5.0, 5.0),
+    "environment.rho_water_kgm3": Spec("kg/m^3", 900.0, 1100.0),
+    "environment.rho_air_kgm3": Spec("kg/m^3", 0.5, 2.0),
+    "environment.g_mps2": Spec("m/s^2", 9.7, 9.9),
+    **{f"hydrostatics.K{i}": Spec(u, -100.0, 100.0) for i, u in [
+        (1, "1"), (2, "m"), (3, "m"), (4, "1"), (5, "m"), (6, "m"), (7, "m"), (8, "1"),
+        (9, "m"), (10, "1"), (11, "1"), (12, "m"), (13, "m"), (14, "m"), (15, "m"),
+        (16, "m"), (18, "1"), (19, "m"), (20, "m"), (21, "m"), (22, "m"), (24, "m^2"),
+        (25, "m"), (26, "1"), (27, "1/m"), (28, "m^3"), (29, "m^3"), (30, "m^3"),
+        (31, "m^3")]},
+    "hydrostatics.Bz0_m": Spec("m", -2.0, 2.0),
+    "hydrostatics.a0_m3": Spec("m^3", 1e-4, 10.0),
+    "hydrostatics.fit_z_max_m": Spec("m", 1e-3, 1.0),
+    "hydrostatics.fit_angle_max_deg": Spec("deg", 0.1, 45.0),
+    "hydrostatics.a_max_m3": Spec("m^3", 1e-4, 20.0),
+    **{f"drag.{k}_area_m2": Spec("m^2", 0.0, 100.0) for k in (
+        "surge_water", "sway_water", "heave_water", "surge_air", "sway_air", "yaw_water")},
+    **{f"drag.{k}_cd": Spec("1", 0.0, 10.0) for k in (
+        "surge_water", "sway_water", "heave_water", "surge_air", "sway_air", "yaw_water")},
+    "drag.waterline_length_m": Spec("m", 0.1, 50.0),
+    "drag.Lx_m": Spec("m", 0.0, 25.0),
+    "drag.Ly_m": Spec("m", 0.0, 25.0),
+    "drag.Lz_m": Spec("m", -5.0, 5.0),
+    "drag.sigma_eps_m2ps2": Spec("m^2/s^2", 1e-12, 1.0),
+    "damping.heave_lin_nspm": Spec("N*s/m", 0.0, 1e5),
+    "damping.roll_lin_nmsprad": Spec("N*m*s/rad", 0.0, 1e4),
+    "damping.pitch_lin_nmsprad": Spec("N*m*s/rad", 0.0, 1e4),
+    "added_mass.surge_kg": Spec("kg", 0.0, 1000.0),
+    "added_mass.sway_kg": Spec("kg", 0.0, 1000.0),
+    "added_mass.heave_kg": Spec("kg", 0.0, 1000.0),
+    "added_mass.yaw_kgm2": Spec("kg*m^2", 0.0, 1000.0),
+    "thrusters.Lxt_m": Spec("m", 0.0, 10.0),
+    "thrusters.Lyt_m": Spec("m", 0.0, 10.0),
+    "thrusters.Lzt_m": Spec("m", -5.0, 5.0),
+    "thrusters.spinup_tau_s": Spec("s", 1e-3, 5.0),
+    "battery.n_cells": Spec("1", 1, 14, int),
+    "battery.capacity_ah": Spec("A*h", 0.1, 1000.0),
+    "battery.internal_resistance_ohm": Spec("ohm", 0.0, 1.0),
+    "battery.initial_soc": Spec("1", 0.0, 1.0),
+    "limits.capsize_angle_deg": Spec("deg", 5.0, 89.0),
+}
+
+PROFILES = ("thesis", "realistic")
+
+
+@dataclass(frozen=True)
+class Vessel:
+    """A validated vessel: flat read-only values and sources keyed by "section.key".
+
+    Attribute access by the short key (`vessel.mass_kg`) is offered because keys are
+    unique across sections; the section-qualified name is what errors report.
+    """
+
+    name: str
+    profile: str
+    path: str
+    values: Mapping[str, float]
+    sources: Mapping[str, str]
+
+    def __getattr__(self, short: str) -> float:
+        for full, v in self.values.items():
+            if full.split(".", 1)[1] == short:
+                return v
+        raise AttributeError(short)
+
+    def __getitem__(self, full: str) -> float:
+        return self.values[full]
+
+    def with_values(self, **overrides: float) -> Vessel:
+        """A copy with some values changed (short keys), re-validated against SCHEMA."""
+        vals = dict(self.values)
+        for short, v in overrides.items():
+            full = _full_key(short)
+            vals[full] = _check_value(self.path, full, v)
+        return Vessel(self.name, self.profile, self.path, MappingProxyType(vals), self.sources)
+
+
+def default_vessel_path() -> Path:
+    return Path(str(resources.files("sitl") / "data" / "roboboat.toml"))
+
+
+def _full_key(short: str) -> str:
+    hits = [k for k in SCHEMA if k.split(".", 1)[1] == short or k == short]
+    if len(hits) != 1:
+        raise VesselFileError(f"unknown vessel field {short!r}")
+    return hits[0]
+
+
+def _check_value(path: str, field: str, value: Any) -> float:
+    spec = SCHEMA[field]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise VesselFileError(
+            f"{path}: field {field!r}: value must be a number, got {type(value).__name__}")
+    if spec.kind is int and not float(value).is_integer():
+        raise VesselFileError(f"{path}: field {field!r}: value must be an integer, got {value}")
+    if not math.isfinite(value) or not (spec.lo <= value <= spec.hi):
+        raise VesselFileError(
+            f"{path}: field {field!r}: value {value} out of range [{spec.lo}, {spec.hi}] "
+            f"{spec.unit}")
+    return float(value)
+
+
+def _check_entry(path: str, field: str, entry: Any) -> tuple[float, str]:
+    spec = SCHEMA[field]
+    if not isinstance(entry, dict):
+        raise VesselFileError(
+            f"{path}: field {field!r}: expected {{ value, unit, source }}, got "
+            f"{type(entry).__name__}")
+    for k in ("value", "unit", "source"):
+        if k not in entry:
+            raise VesselFileError(f"{path}: field {field!r}: missing {k!r}")
+    extra = set(entry) - {"value", "unit", "source"}
+    if extra:
+        raise VesselFileError(f"{path}: field {field!r}: unknown keys {sorted(extra)}")
+    if entry["unit"] != spec.unit:
+        raise VesselFileError(
+            f"{path}: field {field!r}: unit {entry['unit']!r}, expected {spec.unit!r}")
+    if not isinstance(entry["source"], str) or not entry["source"].strip():
+        raise VesselFileError(f"{path}: field {field!r}: source must be a non-empty string")
+    return _check_value(path, field, entry["value"]), entry["source"]
+
+
+def load_vessel(path: str | Path | None = None, profile: str | None = None) -> Vessel:
+    """Parse, validate and return the vessel with `profile` applied (file default if None)."""
+    p = Path(path) if path is not None else default_vessel_path()
+    spath = str(p)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise VesselFileError(f"{spath}: no such vessel file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise VesselFileError(f"{spath}: not valid TOML: {exc}") from None
+
+    values: dict[str, float] = {}
+    sources: dict[str, str] = {}
+    known_sections = {k.split(".", 1)[0] for k in SCHEMA}
+    for section, body in doc.items():
+        if section in ("name", "default_profile", "profile"):
+            continue
+        if section not in known_sections:
+            raise VesselFileError(f"{spath}: unknown section or field {section!r}")
+        if not isinstance(body, dict):
+            raise VesselFileError(f"{spath}: section {section!r} must be a table")
+        for key, entry in body.items():
+            field = f"{section}.{key}"
+            if field not in SCHEMA:
+                raise VesselFileError(f"{spath}: unknown field {field!r}")
+            values[field], sources[field] = _check_entry(spath, field, entry)
+    missing = [k for k in SCHEMA if k not in values]
+    if missing:
+        raise VesselFileError(f"{spath}: missing field {missing[0]!r}"
+                              + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+
+    name = doc.get("name", "vessel")
+    if not isinstance(name, str):
+        raise VesselFileError(f"{spath}: field 'name' must be a string")
+    chosen = profile if profile is not None else doc.get("default_profile", "realistic")
+    profiles = doc.get("profile", {})
+    if not isinstance(profiles, dict) or chosen not in profiles:
+        raise VesselFileError(
+            f"{spath}: profile {chosen!r} not defined (have {sorted(profiles)})")
+    for field, entry in profiles[chosen].items():
+        if field not in SCHEMA:
+            raise VesselFileError(f"{spath}: profile.{chosen}: unknown field {field!r}")
+        values[field], sources[field] = _check_entry(f"{spath} profile.{chosen}", field, entry)
+
+    return Vessel(name, chosen, spath, MappingProxyType(values), MappingProxyType(sources))
