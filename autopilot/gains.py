@@ -140,9 +140,7 @@ def plant_inertia(model: VehicleModel) -> tuple[float, float, float]:
     return (model.mass_kg, model.mass_kg, model.I33_kgm2)
 
 
-def design_axis_gains(
-    tp_s: float, ts_s: float, a_radps: float, m: float, b: float
-) -> AxisGains:
+def design_axis_gains(tp_s: float, ts_s: float, a_radps: float, m: float, b: float) -> AxisGains:
     """Kp = m*a2, Ki = m*a3, Kd = m*a1 - b for one DOF (thesis sec 7.5)."""
     p = desired_polynomial(tp_s, ts_s, a_radps)
     return AxisGains(kp=m * p.a2, ki=m * p.a3, kd=m * p.a1 - b)

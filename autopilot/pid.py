@@ -59,9 +59,7 @@ class PidConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
             raise ValueError(f"PidConfig.rate_hz must be positive, got {self.rate_hz!r}")
-        if len(self.integrator_limit) != 3 or any(
-            not (lim > 0.0) for lim in self.integrator_limit
-        ):
+        if len(self.integrator_limit) != 3 or any(not (lim > 0.0) for lim in self.integrator_limit):
             raise ValueError(
                 f"PidConfig.integrator_limit must be three positive values (N, N, N*m), "
                 f"got {self.integrator_limit!r}"

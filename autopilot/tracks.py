@@ -174,9 +174,7 @@ def _curve_sample(
     px, py = rotate(p[0], p[1], rotation_rad)
     vx, vy = rotate(vx, vy, rotation_rad)
     ax, ay = rotate(ax, ay, rotation_rad)
-    return PathSample(
-        start_m[0] + px, start_m[1] + py, vx, vy, ax, ay, math.atan2(vy, vx)
-    )
+    return PathSample(start_m[0] + px, start_m[1] + py, vx, vy, ax, ay, math.atan2(vy, vx))
 
 
 @dataclass(frozen=True, slots=True)
@@ -243,8 +241,13 @@ class LinePath:
         s, v, a = self.ramp.evaluate(t_s)
         ux, uy = math.cos(self.direction_rad), math.sin(self.direction_rad)
         return PathSample(
-            self.start_m[0] + s * ux, self.start_m[1] + s * uy,
-            v * ux, v * uy, a * ux, a * uy, self.direction_rad,
+            self.start_m[0] + s * ux,
+            self.start_m[1] + s * uy,
+            v * ux,
+            v * uy,
+            a * ux,
+            a * uy,
+            self.direction_rad,
         )
 
 
@@ -306,11 +309,24 @@ class CornerPath:
 
 _REQUIRED = object()
 
-_COMMON_FIELDS = ("name", "description", "shape", "duration_s", "start_m",
-                  "initial_offset_m", "heading")
+_COMMON_FIELDS = (
+    "name",
+    "description",
+    "shape",
+    "duration_s",
+    "start_m",
+    "initial_offset_m",
+    "heading",
+)
 _SHAPE_FIELDS: dict[str, tuple[str, ...]] = {
-    "corner": ("speed_start_mps", "speed_end_mps", "speed_mean_mps", "leg1_length_m",
-               "leg1_direction_deg", "turn_deg"),
+    "corner": (
+        "speed_start_mps",
+        "speed_end_mps",
+        "speed_mean_mps",
+        "leg1_length_m",
+        "leg1_direction_deg",
+        "turn_deg",
+    ),
     "line": ("speed_start_mps", "speed_end_mps", "speed_mean_mps", "direction_deg"),
     "lemniscate": ("a_m", "b_m", "laps", "phase_modulation", "rotation_deg"),
     "ellipse": ("semi_axis_x_m", "semi_axis_y_m", "laps", "phase_modulation", "rotation_deg"),
@@ -406,7 +422,9 @@ def heading_law_from_table(
     fields = _Fields(table, source, prefix)
     law = fields.text("law")
     if law not in _HEADING_FIELDS:
-        raise fields.error("law", f"unknown heading law {law!r} (known: {', '.join(_HEADING_FIELDS)})")
+        raise fields.error(
+            "law", f"unknown heading law {law!r} (known: {', '.join(_HEADING_FIELDS)})"
+        )
     fields.reject_unknown(_HEADING_FIELDS[law])
     if law == "tangent":
         return TangentHeading(fields.number("t_lat_s", positive=True))
@@ -436,8 +454,11 @@ def _build_path(fields: _Fields, shape: str, duration_s: float, start_m: tuple[f
     rotation = math.radians(fields.number("rotation_deg", 0.0))
     if shape == "lemniscate":
         return LemniscatePath(
-            start_m, fields.number("a_m", positive=True), fields.number("b_m", positive=True),
-            phase, rotation,
+            start_m,
+            fields.number("a_m", positive=True),
+            fields.number("b_m", positive=True),
+            phase,
+            rotation,
         )
     return EllipsePath(
         start_m,

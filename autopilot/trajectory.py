@@ -262,4 +262,3 @@ def rotate(x: float, y: float, angle_rad: float) -> tuple[float, float]:
     """Rotate a planar vector counter-clockwise by angle (placing shapes in ENU)."""
     c, s = math.cos(angle_rad), math.sin(angle_rad)
     return c * x - s * y, s * x + c * y
-

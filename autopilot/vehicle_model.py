@@ -142,7 +142,9 @@ def _read_entry(path: Path, doc: dict, spec: _FieldSpec) -> float:
     too_low = value <= spec.lo if spec.lo_open else value < spec.lo
     if too_low or value > spec.hi:
         bracket = "(" if spec.lo_open else "["
-        raise _fail(path, where, f"value {value} outside {bracket}{spec.lo}, {spec.hi}] {spec.unit}")
+        raise _fail(
+            path, where, f"value {value} outside {bracket}{spec.lo}, {spec.hi}] {spec.unit}"
+        )
     return float(value)
 
 

@@ -14,7 +14,7 @@ step size or on how the run was split.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -53,46 +53,50 @@ class Flow:
 _CHUNK = 64  # knots per chunk
 
 
-@dataclass
 class Disturbance:
-    """Seeded, bounded random force [N] on n1 and n2 (inertial), applied at G."""
+    """Seeded, bounded random force [N] on n1 and n2 (inertial, at G), one per boat.
 
-    magnitude_n: float = 0.0
-    hold_s: float = 2.0
-    seed: int = 0
-    _cache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+    Vectorised over boats (one seed each) so a batch of 1000 boats costs one numpy
+    interpolation per step, not 1000 Python calls.
+    """
 
-    def __post_init__(self) -> None:
-        if not math.isfinite(self.magnitude_n) or self.magnitude_n < 0:
-            raise ValueError(f"disturbance field 'magnitude_n' must be >= 0, got "
-                             f"{self.magnitude_n}")
-        if not math.isfinite(self.hold_s) or self.hold_s <= 0:
-            raise ValueError(f"disturbance field 'hold_s' must be > 0, got {self.hold_s}")
+    def __init__(self, magnitude_n: float = 0.0, hold_s: float = 2.0,
+                 seeds: int | np.ndarray = 0) -> None:
+        if not math.isfinite(magnitude_n) or magnitude_n < 0:
+            raise ValueError(f"disturbance field 'magnitude_n' must be >= 0, got {magnitude_n}")
+        if not math.isfinite(hold_s) or hold_s <= 0:
+            raise ValueError(f"disturbance field 'hold_s' must be > 0, got {hold_s}")
+        self.magnitude_n = float(magnitude_n)
+        self.hold_s = float(hold_s)
+        self.seeds = np.atleast_1d(np.asarray(seeds, dtype=np.int64))
+        self._chunk = -1
+        self._knots = np.zeros((len(self.seeds), 2 * _CHUNK, 2))
 
-    def _knots(self, chunk: int) -> np.ndarray:
-        k = self._cache.get(chunk)
-        if k is None:
-            rng = np.random.default_rng([int(self.seed) & 0xFFFFFFFF, chunk])
-            k = rng.uniform(-1.0, 1.0, size=(_CHUNK, 2))
-            if chunk == 0:
-                k[0] = 0.0  # the run starts undisturbed
-            if len(self._cache) > 8:
-                self._cache.clear()
-            self._cache[chunk] = k
-        return k
+    def _load(self, chunk: int) -> None:
+        """Knots of `chunk` and the next one, for every boat: shape (n, 2*_CHUNK, 2)."""
+        for b, seed in enumerate(self.seeds):
+            for j in (0, 1):
+                rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, chunk + j])
+                k = rng.uniform(-1.0, 1.0, size=(_CHUNK, 2))
+                if chunk + j == 0:
+                    k[0] = 0.0  # the run starts undisturbed
+                self._knots[b, j * _CHUNK:(j + 1) * _CHUNK] = k
+        self._chunk = chunk
 
-    def _knot(self, i: int) -> np.ndarray:
-        return self._knots(i // _CHUNK)[i % _CHUNK]
-
-    def force(self, t_s: float) -> tuple[float, float]:
-        """(Fx, Fy) [N] inertial at time t (t < 0 treated as 0)."""
+    def force(self, t_s: float) -> np.ndarray:
+        """(n, 2) force [N] inertial (Fx, Fy) at time t (t < 0 treated as 0)."""
+        n = len(self.seeds)
         if self.magnitude_n == 0.0:
-            return 0.0, 0.0
+            return np.zeros((n, 2))
         s = max(t_s, 0.0) / self.hold_s
         i = int(s)
         w = s - i
-        f = (1.0 - w) * self._knot(i) + w * self._knot(i + 1)
-        return float(self.magnitude_n * f[0]), float(self.magnitude_n * f[1])
+        chunk = i // _CHUNK
+        if chunk != self._chunk:
+            self._load(chunk)
+        j = i - chunk * _CHUNK
+        k = self._knots[:, j:j + 2]
+        return self.magnitude_n * ((1.0 - w) * k[:, 0] + w * k[:, 1])
 
 
 @dataclass(frozen=True)
@@ -104,8 +108,8 @@ class Environment:
     disturbance_magnitude_n: float = 0.0
     disturbance_hold_s: float = 2.0
 
-    def disturbance(self, seed: int) -> Disturbance:
-        return Disturbance(self.disturbance_magnitude_n, self.disturbance_hold_s, seed)
+    def disturbance(self, seeds: int | np.ndarray) -> Disturbance:
+        return Disturbance(self.disturbance_magnitude_n, self.disturbance_hold_s, seeds)
 
     @staticmethod
     def thesis(current_speed_mps: float = 0.2121) -> Environment:

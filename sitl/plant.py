@@ -1,0 +1,70 @@
+"""The compiled plant step: ESCs + power supply + 6-DOF hull, for N boats, per substep.
+
+One call advances every boat `nsub` physics steps with its ESC commands held (a control
+period: 200 Hz physics under a 100 Hz autopilot is nsub = 2). Per substep and boat:
+ESC lag and thrust at the present supply voltage -> hull RK4 with those thrusts ->
+battery state from the ESC current (which sets next substep's voltage: the sag feeds
+back into thrust). With `ideal` the command is the thrust itself (the thesis's
+assumption: no limits, no lag, no deadband) and the supply is not drawn.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from sitl.battery import battery_substep
+from sitl.esc import esc_substep
+from sitl.kernel import rk4_step
+from sitl.params import N_STATE, STATUS_CAPSIZED, U_F1
+
+
+@njit(cache=True)
+def _plant_one(x, u, p, dt, nsub, ideal, cmd, thrust, fault_mode, fault_value, derate,
+               thrust_tab, current_tab, rpm_tab, grid, tau_s, current_a, rpm,
+               supply, cap_ah, r_int, n_cells, soc_grid, ocv_grid, work):
+    """supply = [soc, voltage_v, fixed_voltage_v (<= 0: battery), consumed_ah, total_a]."""
+    status = 0
+    for _ in range(nsub):
+        if ideal:
+            for k in range(4):
+                thrust[k] = cmd[k]
+                current_a[k] = 0.0
+                rpm[k] = 0.0
+            total = 0.0
+        else:
+            total = esc_substep(cmd, supply[1], thrust, dt, tau_s, fault_mode, fault_value,
+                                derate, thrust_tab, current_tab, rpm_tab, grid[0], grid[1],
+                                grid[2], grid[3], current_a, rpm)
+        for k in range(4):
+            u[U_F1 + k] = thrust[k]
+        s = rk4_step(x, u, p, dt, work)
+        status |= s
+        supply[3] += total * dt / 3600.0
+        supply[4] = total
+        if supply[2] > 0.0:
+            supply[1] = supply[2]
+        elif not ideal:
+            soc, v = battery_substep(supply[0], total, dt, cap_ah, r_int, n_cells, soc_grid,
+                                     ocv_grid)
+            supply[0] = soc
+            supply[1] = v
+        if s & STATUS_CAPSIZED:
+            break
+    return status
+
+
+@njit(cache=True, parallel=True)
+def plant_batch(X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
+                thrust_tab, current_tab, rpm_tab, grid, tau_s, CURRENT, RPM,
+                SUPPLY, cap_ah, r_int, n_cells, soc_grid, ocv_grid, status):
+    """Advance N boats; rows of every (N, ...) array belong to one boat."""
+    n = X.shape[0]
+    for i in prange(n):
+        if status[i] & STATUS_CAPSIZED:
+            continue
+        work = np.empty((5, N_STATE))
+        status[i] |= _plant_one(X[i], U[i], P[i], dt, nsub, ideal, CMD[i], THRUST[i],
+                                FAULT_MODE[i], FAULT_VALUE[i], DERATE[i], thrust_tab,
+                                current_tab, rpm_tab, grid, tau_s, CURRENT[i], RPM[i],
+                                SUPPLY[i], cap_ah, r_int, n_cells, soc_grid, ocv_grid, work)

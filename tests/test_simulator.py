@@ -1,0 +1,127 @@
+"""The simulator interface: ESCs + supply + environment + hull together."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sitl.environment import Disturbance, Environment, Flow
+from sitl.esc import EscFaultError
+from sitl.simulator import Simulator
+
+SURGE_PWM = np.array([1300.0, 1300.0, 1700.0, 1700.0])
+
+
+def test_thesis_supply_gives_the_thesis_limits_plus_40_minus_31p5_n():
+    sim = Simulator(fixed_voltage_v=13.0)
+    sim.step(np.array([1900.0, 1100.0, 1900.0, 1100.0]), 400)  # 2 s: lag settled
+    np.testing.assert_allclose(sim.thrust_n[0], [40.4, -31.5, 40.4, -31.5], atol=0.1)
+
+
+def test_ideal_actuators_apply_the_command_exactly_without_limits():
+    sim = Simulator(ideal_actuators=True)
+    sim.step(np.array([120.0, -80.0, 0.5, 0.0]), 1)
+    np.testing.assert_array_equal(sim.thrust_n[0], [120.0, -80.0, 0.5, 0.0])
+    assert sim.consumed_ah[0] == 0.0
+
+
+def test_spin_up_lag_reaches_63_percent_after_one_time_constant_in_the_loop():
+    sim = Simulator(fixed_voltage_v=16.0)
+    sim.step(np.full(4, 1900.0), 20)  # 20 x 5 ms = tau = 0.1 s
+    assert sim.thrust_n[0, 0] / 51.436 == pytest.approx(1 - math.exp(-1), abs=0.01)
+
+
+def test_battery_sags_under_load_and_thrust_falls_with_it():
+    sim = Simulator()  # vessel battery: 4S, 16 Ah
+    sim.step(np.full(4, 1900.0), 200)
+    v1, t1 = sim.voltage_v[0], sim.thrust_n[0, 0]
+    sim.step(np.full(4, 1900.0), 200 * 120)  # two more minutes at full power
+    v2, t2 = sim.voltage_v[0], sim.thrust_n[0, 0]
+    assert v2 < v1 - 0.3
+    assert t2 < t1 - 1.0
+    # charge drawn equals the integral of current (four thrusters, ~20 A each)
+    assert sim.consumed_ah[0] == pytest.approx(sim.current_a[0].sum() * 121 / 3600, rel=0.05)
+
+
+def test_dead_thruster_gives_no_thrust_and_no_current_whatever_commanded():
+    sim = Simulator(fixed_voltage_v=13.0)
+    sim.set_fault(0, "dead")
+    sim.step(np.full(4, 1900.0), 100)
+    assert sim.thrust_n[0, 0] == 0.0 and sim.current_a[0, 0] == 0.0
+    assert sim.thrust_n[0, 1] > 30.0
+    sim.set_fault(0, "ok")
+    sim.step(np.full(4, 1900.0), 200)
+    assert sim.thrust_n[0, 0] == pytest.approx(40.4, abs=0.2)
+
+
+def test_bad_fault_requests_are_refused_by_name():
+    sim = Simulator()
+    with pytest.raises(EscFaultError, match="thruster index"):
+        sim.set_fault(4, "dead")
+    with pytest.raises(EscFaultError, match="stuck fault value"):
+        sim.set_fault(1, "stuck", 2500.0)
+    with pytest.raises(EscFaultError, match="mode"):
+        sim.set_fault(1, "melted")
+
+
+def test_disturbance_is_bounded_seeded_and_step_size_independent():
+    d = Disturbance(15.0, 2.0, seeds=np.array([1, 2]))
+    t = np.arange(0.0, 600.0, 0.05)
+    f = np.array([d.force(tt) for tt in t])  # (T, 2 boats, 2 axes)
+    assert np.max(np.abs(f)) <= 15.0
+    assert np.max(np.abs(f)) > 13.0  # it does use its range
+    assert not np.allclose(f[:, 0], f[:, 1])  # boats differ
+    again = Disturbance(15.0, 2.0, seeds=np.array([1, 2]))
+    np.testing.assert_array_equal(again.force(123.456), d.force(123.456))
+    assert d.force(0.0).tolist() == [[0.0, 0.0], [0.0, 0.0]]
+
+
+def test_same_seed_gives_identical_runs_and_other_seed_differs():
+    env = Environment.thesis()
+
+    def run(seed: int) -> np.ndarray:
+        sim = Simulator(environment=env, seeds=seed, fixed_voltage_v=13.0)
+        for _ in range(500):
+            sim.step(SURGE_PWM, 2)
+        return sim.X.copy()
+
+    a, b, c = run(5), run(5), run(6)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_batch_simulator_equals_single_simulators():
+    env = Environment(Flow(0.2, 45.0), Flow(3.0, 10.0), 15.0)
+    n = 4
+    cmds = np.array([[1500, 1500, 1700, 1700], [1300, 1700, 1300, 1700],
+                     [1600, 1400, 1400, 1600], [1900, 1900, 1900, 1900]], dtype=float)
+    batch = Simulator(environment=env, n_boats=n, seeds=np.arange(10, 10 + n))
+    for _ in range(300):
+        batch.step(cmds, 2)
+    for i in range(n):
+        one = Simulator(environment=env, seeds=10 + i)
+        for _ in range(300):
+            one.step(cmds[i], 2)
+        np.testing.assert_array_equal(one.X[0], batch.X[i])
+        np.testing.assert_array_equal(one.supply[0], batch.supply[i])
+
+
+def test_constant_current_and_wind_reach_the_hull_with_their_directions():
+    env = Environment(current=Flow(0.3, 90.0))  # flowing north
+    sim = Simulator(environment=env)
+    sim.step(None, 200 * 300)
+    v = sim.inertial_velocity()[0]
+    assert v[1] == pytest.approx(0.3 / (1 + 0.017), rel=0.02)  # still-air lag ~1.7 % in sway
+    assert abs(v[0]) < 0.01
+
+
+def test_leaving_the_fit_box_is_an_event_with_the_state_named():
+    sim = Simulator(fixed_voltage_v=16.0)
+    for _ in range(300):
+        sim.step(np.array([1100.0, 1100.0, 1900.0, 1900.0]), 2)  # full surge: ~6 deg trim
+    kinds = [e.kind for e in sim.events]
+    assert "left_fit_box" in kinds
+    assert "theta=" in next(e.detail for e in sim.events if e.kind == "left_fit_box")
+    assert np.all(np.isfinite(sim.X))
