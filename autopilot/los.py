@@ -12,9 +12,12 @@ psi_d(t) = atan2(y_d(t + t_LAT) - y(t), x_d(t + t_LAT) - x(t))   (scenarios.md, 
   loop commands: noise-free, like the thesis's e_dot from the analytic reference); pass
   the measured velocity to get the exact derivative along the vessel's actual motion.
   alpha_d likewise, with the vessel's acceleration taken as a_d(t) (it is not measured).
-- Beyond the track's end the reference holds its end point, and psi_d holds its last
-  value (rate 0); so it does when the vessel is within hold_distance_m of the
-  look-ahead point, where a bearing is meaningless.
+- Near and beyond the end: when t + t_LAT passes the track's end, the look-ahead point
+  continues straight on along the end velocity (trajectory.look_ahead_sample), so
+  psi_d settles onto the final course and r_d has no step; from t >= duration the
+  reference holds its end point and psi_d holds its last value (rate 0). psi_d is
+  also held while the vessel is within hold_distance_m of the look-ahead point (a
+  path ending at rest, such as a waypoint mission), where a bearing is meaningless.
 """
 
 from __future__ import annotations
@@ -24,7 +27,12 @@ from dataclasses import replace
 
 from autopilot.frames import unwrap_near, wrap_pi
 from autopilot.messages import Reference, VehicleState
-from autopilot.trajectory import HeadingSample, Trajectory, bearing_kinematics
+from autopilot.trajectory import (
+    HeadingSample,
+    Trajectory,
+    bearing_kinematics,
+    look_ahead_sample,
+)
 
 
 def heading_error(psi_d_rad: float, psi_rad: float) -> float:
@@ -51,7 +59,7 @@ def los_sample(
     """
     if previous_psi_d is not None and t_s >= trajectory.duration_s:
         return HeadingSample(previous_psi_d, 0.0, 0.0)
-    target = trajectory.path_sample(t_s + t_lat_s)
+    target = look_ahead_sample(trajectory.path, t_s + t_lat_s)
     now = trajectory.path_sample(t_s)
     dx, dy = target.x_m - x_m, target.y_m - y_m
     bearing = None

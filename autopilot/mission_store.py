@@ -142,6 +142,9 @@ class MissionItemError(ValueError):
         self.result = result
 
 
+_FLOAT_FIELDS = frozenset({"param1", "param2", "param3", "param4", "z"})
+
+
 def _nan_key(v: float) -> Any:
     return "nan" if isinstance(v, float) and math.isnan(v) else v
 
@@ -165,6 +168,17 @@ class MissionItem:
     z: float = 0.0  # altitude, m (frame decides the datum)
     mission_type: int = MISSION
 
+    def __post_init__(self) -> None:
+        # Normalise numeric types once, so validation and equality never see 1 vs 1.0.
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _FLOAT_FIELDS:
+                object.__setattr__(self, f.name, float(value))
+            elif not float(value).is_integer():
+                raise MissionItemError(M.MAV_MISSION_ERROR, f"{f.name}={value!r} not an integer")
+            else:
+                object.__setattr__(self, f.name, int(value))
+
     def _key(self) -> tuple:
         return tuple(_nan_key(getattr(self, f.name)) for f in fields(self))
 
@@ -178,11 +192,11 @@ class MissionItem:
 
     @property
     def lat_deg(self) -> float:
-        return self.x * 1e-7
+        return self.x / 1e7  # division is correctly rounded: shortest decimal text
 
     @property
     def lon_deg(self) -> float:
-        return self.y * 1e-7
+        return self.y / 1e7
 
     @property
     def is_nav(self) -> bool:
@@ -237,7 +251,7 @@ class MissionItem:
         """x, y as a legacy MISSION_ITEM carries them (degrees, or raw)."""
         if self.command in RAW_XY_COMMANDS:
             return float(self.x), float(self.y)
-        return self.x * 1e-7, self.y * 1e-7
+        return self.lat_deg, self.lon_deg
 
     def to_message_int(self, target_system: int, target_component: int) -> Any:
         return mavlink.MAVLink_mission_item_int_message(

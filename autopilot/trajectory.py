@@ -89,6 +89,30 @@ def held_path_sample(path: Path, t_s: float) -> PathSample:
     return path.evaluate(t_s)
 
 
+def look_ahead_sample(path: Path, t_s: float) -> PathSample:
+    """The LOS look-ahead point: the path, continued past its end along the end velocity.
+
+    The reference itself stops at the end point; the point the heading looks at keeps
+    moving straight on, so near the end the LOS heading settles onto the final course
+    instead of swinging round a point the vessel is about to reach (a bearing to a
+    point a few centimetres away is meaningless), and r_d has no step when t + t_LAT
+    passes the end. For a path ending at rest this is the end point itself.
+    """
+    if t_s <= path.duration_s:
+        return held_path_sample(path, t_s)
+    end = path.evaluate(path.duration_s)
+    extra_s = t_s - path.duration_s
+    return PathSample(
+        end.x_m + end.vx_mps * extra_s,
+        end.y_m + end.vy_mps * extra_s,
+        end.vx_mps,
+        end.vy_mps,
+        0.0,
+        0.0,
+        end.course_rad,
+    )
+
+
 def bearing_kinematics(
     dx_m: float,
     dy_m: float,
@@ -137,7 +161,7 @@ class PolynomialHeading:
     coefficients_deg: tuple[float, ...]
 
     def evaluate(self, t_s: float, path: Path) -> HeadingSample:
-        inside = 0.0 < t_s < path.duration_s
+        inside = 0.0 <= t_s <= path.duration_s
         t = min(max(t_s, 0.0), path.duration_s)
         psi_deg = sum(c * t**k for k, c in enumerate(self.coefficients_deg))
         if not inside:
@@ -158,15 +182,15 @@ class TangentHeading:
     The real law needs the vessel's position and lives in autopilot.los (LosGuidance).
     Without a vessel, evaluate() gives the value that law takes when the vessel sits
     exactly on the reference: the bearing from p_d(t) to p_d(t + t_lat), wrapped to
-    (-pi, pi]. Where the two points coincide (end of the track, a hold at a waypoint)
-    it falls back to the path's course.
+    (-pi, pi]; the look-ahead point continues past the end (look_ahead_sample). Where
+    the two points coincide (a hold at a waypoint) it falls back to the path's course.
     """
 
     t_lat_s: float
 
     def evaluate(self, t_s: float, path: Path) -> HeadingSample:
         now = held_path_sample(path, t_s)
-        ahead = held_path_sample(path, t_s + self.t_lat_s)
+        ahead = look_ahead_sample(path, t_s + self.t_lat_s)
         bearing = bearing_kinematics(
             ahead.x_m - now.x_m,
             ahead.y_m - now.y_m,

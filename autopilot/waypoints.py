@@ -45,6 +45,8 @@ from autopilot.trajectory import (
 
 # Deflections below this [rad] count as straight on (no arc is needed or defined).
 _STRAIGHT_RAD = 1e-9
+# Distances along the path closer than this [m] are the same point (summation rounding).
+_S_TOLERANCE_M = 1e-9
 
 
 class WaypointError(ValueError):
@@ -162,7 +164,10 @@ class WaypointPath:
     def time_at(self, s_m: float) -> float:
         """First time the reference reaches distance s along the path."""
         for p in self.pieces:
-            if p.length_m > 0.0 and p.s0_m + p.length_m >= s_m:
+            end_m = p.s0_m + p.length_m
+            if p.length_m > 0.0 and end_m >= s_m - _S_TOLERANCE_M:
+                if s_m >= end_m - _S_TOLERANCE_M:
+                    return p.t0_s + p.duration_s  # exact end (e.g. a stop): no sqrt rounding
                 ds = max(s_m - p.s0_m, 0.0)
                 root = math.sqrt(max(p.v0_mps**2 + 2.0 * p.a_mps2 * ds, 0.0))
                 return p.t0_s + (2.0 * ds / (p.v0_mps + root) if ds > 0.0 else 0.0)

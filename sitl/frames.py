@@ -94,3 +94,26 @@ def quaternion_ned_frd(phi: float, theta: float, psi: float) -> np.ndarray:
     x, y, z, w = Rotation.from_matrix(R_ned_frd(phi, theta, psi)).as_quat()
     q = np.array([w, x, y, z])
     return q if q[0] >= 0.0 else -q
+
+
+def planar_truth(X: np.ndarray) -> np.ndarray:
+    """Rows of state X (n, 12) -> (n, 6): x, y [m], psi [rad], vx, vy [m/s] ENU of G and
+    psi_dot [rad/s] (3-1-2 kinematics), what a planar controller and the metrics use."""
+    phi, theta, psi = X[:, 3], X[:, 4], X[:, 5]
+    u, v, w, p, r = X[:, 6], X[:, 7], X[:, 8], X[:, 9], X[:, 11]
+    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
+    v1 = ct * u + st * w
+    v2 = sf * st * u + cf * v - sf * ct * w
+    cp, sp = np.cos(psi), np.sin(psi)
+    out = np.empty((X.shape[0], 6))
+    out[:, 0], out[:, 1], out[:, 2] = X[:, 0], X[:, 1], psi
+    out[:, 3] = cp * v1 - sp * v2
+    out[:, 4] = sp * v1 + cp * v2
+    out[:, 5] = (-st * p + ct * r) / cf
+    return out
+
+
+def body_velocity_for(vx_mps: float, vy_mps: float, psi_rad: float) -> tuple[float, float]:
+    """Body (u, v) of a level hull at heading psi moving with ENU velocity (vx, vy)."""
+    c, s = math.cos(psi_rad), math.sin(psi_rad)
+    return c * vx_mps + s * vy_mps, -s * vx_mps + c * vy_mps

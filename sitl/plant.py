@@ -14,9 +14,12 @@ import numpy as np
 from numba import njit, prange
 
 from sitl.battery import battery_substep
-from sitl.esc import esc_substep
+from sitl.esc import EscFault, esc_substep
 from sitl.kernel import rk4_step
 from sitl.params import N_STATE, STATUS_CAPSIZED, U_F1
+
+_DEAD = int(EscFault.DEAD)
+_DERATED = int(EscFault.DERATED)
 
 
 @njit(cache=True)
@@ -28,7 +31,14 @@ def _plant_one(x, u, p, dt, nsub, ideal, cmd, thrust, fault_mode, fault_value, d
     for _ in range(nsub):
         if ideal:
             for k in range(4):
-                thrust[k] = cmd[k]
+                # the thesis's ideal thruster: thrust = command; a dead one gives nothing
+                # (thesis sim 5), a derated one its fraction
+                if fault_mode[k] == _DEAD:
+                    thrust[k] = 0.0
+                elif fault_mode[k] == _DERATED:
+                    thrust[k] = derate[k] * cmd[k]
+                else:
+                    thrust[k] = cmd[k]
                 current_a[k] = 0.0
                 rpm[k] = 0.0
             total = 0.0

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
 REPO = Path(__file__).resolve().parents[1]
 HEARTBEAT_PERIOD_S = 1.0

@@ -75,8 +75,11 @@ def test_track4_los_heading_crosses_180_deg_without_steps_or_rate_spikes(
     # ... while psi_d itself moves no more than (max rate * dt * 1.5) per 0.01 s sample.
     max_rate = np.abs(r).max()
     assert np.abs(np.diff(psi)).max() <= max_rate * DT_S * 1.5
-    # One full turn of heading per lap, counter-clockwise.
-    assert psi[-1] - psi[0] == pytest.approx(2 * math.pi * crossings, abs=0.2)
+    # Unwrapping neither loses nor adds turns: one 2 pi per crossing, counter-clockwise.
+    net_turn = psi[-1] - psi[0]
+    assert net_turn == pytest.approx(
+        2 * math.pi * crossings + wrap_pi(wrapped[-1] - wrapped[0]), abs=1e-9
+    )
     # The rate has no spike: it moves no more than (max |alpha_d| * dt * 1.5) per
     # sample, and it is the derivative of the unwrapped psi_d.
     assert np.abs(np.diff(r)).max() <= np.abs(alpha).max() * DT_S * 1.5

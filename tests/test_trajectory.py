@@ -117,7 +117,7 @@ def test_polynomial_heading_11_459t_plus_0_055t2_has_rate_11_459_plus_0_11t_degp
         DEFAULT_TRACKS_DIR / "track1_corner.toml",
         heading=PolynomialHeading((0.0, 11.459, 0.055)),
     )
-    for t in (0.0 + 1e-9, 3.0, 17.5, 42.0, 69.0):
+    for t in (0.0, 3.0, 17.5, 42.0, 70.0):
         ref = traj.sample(t)
         assert math.degrees(ref.psi_rad) == pytest.approx(11.459 * t + 0.055 * t * t, rel=1e-12)
         assert math.degrees(ref.r_radps) == pytest.approx(11.459 + 0.11 * t, rel=1e-12)
@@ -234,15 +234,15 @@ def test_corner_leg_longer_than_path_and_unreachable_mean_name_their_fields(tmp_
 def test_unreadable_and_invalid_toml_name_the_file(tmp_path):
     broken = tmp_path / "broken.toml"
     broken.write_text("shape = \n")
-    with pytest.raises(TrackFileError, match="broken.toml"):
+    with pytest.raises(TrackFileError, match=r"broken\.toml"):
         load_track(broken)
-    with pytest.raises(TrackFileError, match="absent.toml"):
+    with pytest.raises(TrackFileError, match=r"absent\.toml"):
         load_track(tmp_path / "absent.toml")
 
 
 # ---------------------------------------------------------------------------- waypoints
 
-WAYPOINTS = [(0.0, 0.0), (20.0, 0.0), (20.0, 15.0), (0.0, 15.0), (5.0, 0.0), (30.0, 3.0)]
+WAYPOINTS = [(0.0, 0.0), (20.0, 0.0), (20.0, 15.0), (0.0, 15.0), (3.0, 5.0), (30.0, 8.0)]
 LEG_SPEEDS = [1.0, 0.5, 1.2, 0.8, 1.5]
 ACCEPT_M = 2.0
 A_MAX = 0.2

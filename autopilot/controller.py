@@ -1,0 +1,111 @@
+"""The onboard tracking loop: guidance -> PID (+ feedforward) -> allocation -> PWM.
+
+One object per run, stepped at the control rate with the state the autopilot believes
+(truth in reproduction runs, its estimate otherwise) and the measured battery voltage.
+Every stage's output is kept in `ControlOutput` so the same record feeds telemetry,
+logs and metrics (PX4's "what is logged is what the loop computed").
+
+With ideal actuators (the thesis's assumption) the loop allocates with the pseudo-
+inverse and sends thrusts; otherwise it allocates within the T200 envelope at the
+measured voltage (the autopilot's own copy of the curve) and sends PWM, and tells the
+PID's anti-windup what the thrusters could not deliver.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from autopilot.allocation import (
+    AllocationConfig,
+    allocate_pinv,
+    allocate_saturating,
+)
+from autopilot.feedforward import Feedforward
+from autopilot.gains import Gains
+from autopilot.los import guidance_for
+from autopilot.messages import Reference, ThrusterForces, VehicleState, Wrench
+from autopilot.pid import DecentralisedPid, PidConfig
+from autopilot.thrust_curve import max_thrust_n, min_thrust_n, thrust_to_pwm
+from autopilot.trajectory import Trajectory
+from autopilot.vehicle_model import VehicleModel
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Loop settings (they become MAVLink parameters in the autopilot process)."""
+
+    rate_hz: float = 100.0
+    ideal_actuators: bool = False
+    feedforward: bool = True
+    # Thrust limits [N]; the effective limit is the tighter of these and the curve at the
+    # measured voltage.
+    f_max_n: float = 40.0
+    f_min_n: float = -30.0
+    current_estimate_mps: tuple[float, float] = (0.0, 0.0)  # believed water current, ENU
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """Everything one control step computed, stage by stage."""
+
+    ref: Reference
+    tau_pid: Wrench
+    tau_ff: Wrench
+    tau_cmd: Wrench
+    forces: ThrusterForces
+    pwm_us: np.ndarray | None  # None with ideal actuators
+    f_limits_n: tuple[float, float]
+
+
+class TrackingController:
+    """Trajectory tracking for one trajectory, from its start (t = 0) to its end."""
+
+    def __init__(self, trajectory: Trajectory, gains: Gains, model: VehicleModel,
+                 config: ControllerConfig | None = None, failed: Iterable[int] = ()) -> None:
+        self.config = config or ControllerConfig()
+        self.model = model
+        self.trajectory = trajectory
+        self.guidance = guidance_for(trajectory)
+        self.pid = DecentralisedPid(gains, PidConfig(rate_hz=self.config.rate_hz))
+        cvx, cvy = self.config.current_estimate_mps
+        self.feedforward = Feedforward(model, cvx, cvy, enabled=self.config.feedforward)
+        self.failed: tuple[int, ...] = tuple(sorted(set(failed)))
+        self._alloc = AllocationConfig(lxt_m=model.Lxt_m, lyt_m=model.Lyt_m,
+                                       f_max_n=self.config.f_max_n,
+                                       f_min_n=self.config.f_min_n)
+        self._alloc_v: float | None = None
+
+    def set_failed(self, failed: Iterable[int]) -> None:
+        """Exclude thrusters (0..3) from allocation from now on."""
+        self.failed = tuple(sorted(set(failed)))
+
+    def _limits(self, voltage_v: float) -> AllocationConfig:
+        if self._alloc_v is None or abs(voltage_v - self._alloc_v) > 0.05:
+            self._alloc = replace(
+                self._alloc,
+                f_max_n=min(self.config.f_max_n, float(max_thrust_n(voltage_v))),
+                f_min_n=max(self.config.f_min_n, float(min_thrust_n(voltage_v))))
+            self._alloc_v = voltage_v
+        return self._alloc
+
+    def update(self, state: VehicleState, voltage_v: float = 13.0) -> ControlOutput:
+        ref = self.guidance.reference(state)
+        tau_pid = self.pid.update(ref, state, 1.0 / self.config.rate_hz)
+        tau_ff = self.feedforward.update(ref, state)
+        tau = Wrench(tau_pid.X_n + tau_ff.X_n, tau_pid.Y_n + tau_ff.Y_n,
+                     tau_pid.N_nm + tau_ff.N_nm)
+        if self.config.ideal_actuators:
+            forces = allocate_pinv(tau.as_array(), self._alloc, self.failed)
+            return ControlOutput(ref, tau_pid, tau_ff, tau, forces, None,
+                                 (float("inf"), float("-inf")))
+        cfg = self._limits(voltage_v)
+        forces = allocate_saturating(tau.as_array(), cfg, self.failed)
+        self.pid.feedback_saturation(tau, forces.tau_achieved, forces.saturated)
+        pwm = np.asarray(thrust_to_pwm(forces.f_n, voltage_v), dtype=float)
+        for i in self.failed:
+            pwm[i] = 1500.0  # an excluded thruster is commanded neutral
+        return ControlOutput(ref, tau_pid, tau_ff, tau, forces, pwm,
+                             (cfg.f_max_n, cfg.f_min_n))

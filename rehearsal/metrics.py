@@ -1,0 +1,65 @@
+"""Run metrics, computed from the simulator's truth in the run log (thesis chapter 8).
+
+e_xy = sqrt(ex^2 + ey^2) against the reference position at the same instant; e_psi is
+the shortest signed angle psi_d - psi (psi_d the heading the loop was asked to hold:
+the LOS heading for tangent laws). Means are over control samples (uniform in time).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rehearsal.runlog import RunLog
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def tracking_errors(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
+    """(e_xy [m], e_psi [rad]) per control sample."""
+    ex = log.col("xd_m") - log.col("x_m")
+    ey = log.col("yd_m") - log.col("y_m")
+    return np.hypot(ex, ey), _wrap(log.col("psid_rad") - log.col("psi_rad"))
+
+
+def compute_metrics(log: RunLog, *, scenario: str, seed: int, wall_time_s: float,
+                    track_speed: tuple[float, float, float], ideal: bool) -> dict:
+    e_xy, e_psi = tracking_errors(log)
+    t = log.col("t_s")
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    sim_time = float(t[-1] + dt) if len(t) else 0.0
+    e_psi_deg = np.degrees(np.abs(e_psi))
+    power_w = log.col("voltage_v") * log.col("current_a")
+    speed = np.hypot(log.col("vx_mps"), log.col("vy_mps"))
+    f = log.cols("f1_n", "f2_n", "f3_n", "f4_n")
+    return {
+        "scenario": scenario,
+        "seed": seed,
+        "actuators": "ideal" if ideal else "T200",
+        "sim_time_s": round(sim_time, 6),
+        "wall_time_s": round(wall_time_s, 3),
+        "realtime_factor": round(sim_time / wall_time_s, 2) if wall_time_s > 0 else math.inf,
+        "e_xy_m": {
+            "mean": float(np.mean(e_xy)),
+            "max": float(np.max(e_xy)),
+            "min": float(np.min(e_xy)),
+            "rmse": float(np.sqrt(np.mean(e_xy**2))),
+        },
+        "e_psi_deg": {"mean": float(np.mean(e_psi_deg)), "max": float(np.max(e_psi_deg))},
+        "thrust_saturated_fraction": float(np.mean(log.col("saturated") > 0.5)),
+        "track_speed_mps": {"mean": track_speed[0], "max": track_speed[1],
+                            "min": track_speed[2]},
+        "vessel_speed_mps": {"mean": float(np.mean(speed)), "max": float(np.max(speed)),
+                             "min": float(np.min(speed))},
+        "energy_wh": float(np.sum(power_w) * dt / 3600.0),
+        "peak_thrust_n": float(np.max(np.abs(f))),
+        "samples": int(log.n),
+    }
+
+
+def without_wall_clock(metrics: dict) -> dict:
+    """The metrics that must be identical between two lockstep runs with one seed."""
+    return {k: v for k, v in metrics.items() if k not in ("wall_time_s", "realtime_factor")}

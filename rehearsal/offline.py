@@ -1,0 +1,226 @@
+"""`roboboat-offline`: close the loop in one process, no MAVLink (issue: autopilot core).
+
+The simulator (200 Hz RK4, T200 ESCs or ideal thrusters) and the autopilot's tracking
+loop (100 Hz) run in lockstep in this process; the controller is fed the simulator's
+true state and every metric is computed from the truth. This is the reference the
+MAVLink rehearsal is compared against, and the fastest way to try gains.
+
+    roboboat-offline missions/thesis/sim3.toml --out runs/sim3 [--ideal-actuators] [--seed S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from autopilot.allocation import AllocationConfig
+from autopilot.controller import ControllerConfig, TrackingController
+from autopilot.esc_monitor import EscMonitor
+from autopilot.feasibility import Feasibility, check_reference
+from autopilot.los import los_heading
+from autopilot.messages import VehicleState
+from autopilot.thrust_curve import max_thrust_n, min_thrust_n
+from autopilot.vehicle_model import load_vehicle_model
+from rehearsal.metrics import compute_metrics
+from rehearsal.report import row_table, write_figures
+from rehearsal.runlog import IDX, RunLog
+from rehearsal.scenario import Scenario, ScenarioError, load_scenario
+from sitl.frames import body_velocity_for, planar_truth
+from sitl.simulator import Event, Simulator
+from sitl.vessel import load_vessel
+
+log = logging.getLogger("roboboat.offline")
+
+PHYSICS_HZ = 200
+CONTROL_HZ = 100
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    ideal: bool
+    seed: int
+    metrics: dict
+    log: RunLog
+    feasibility: Feasibility
+    events: list[Event] = field(default_factory=list)
+    statustext: list[tuple[float, str]] = field(default_factory=list)
+
+
+def initial_pose(scn: Scenario) -> tuple[float, float, float, float, float, float]:
+    """(x, y, psi, u, v, r) of a vessel starting on the reference, moving with it."""
+    traj = scn.trajectory
+    ref = traj.sample(0.0)
+    x0, y0 = traj.vessel_start_m
+    if traj.t_lat_s is not None:
+        psi0 = los_heading(traj, 0.0, x0, y0, traj.t_lat_s, None)
+    else:
+        psi0 = ref.psi_rad
+    if not scn.start_on_reference:
+        return x0, y0, psi0, 0.0, 0.0, 0.0
+    u0, v0 = body_velocity_for(ref.vx_mps, ref.vy_mps, psi0)
+    return x0, y0, psi0, u0, v0, ref.r_radps
+
+
+def feasibility_of(scn: Scenario, model, voltage_v: float) -> Feasibility:
+    cfg = AllocationConfig(lxt_m=model.Lxt_m, lyt_m=model.Lyt_m,
+                           f_max_n=min(model.thrust_max_n, float(max_thrust_n(voltage_v))),
+                           f_min_n=max(model.thrust_min_n, float(min_thrust_n(voltage_v))))
+    cvx, cvy = scn.environment.current.velocity(0.0)
+    return check_reference(scn.trajectory, model, cfg, cvx, cvy, scn.failed_thrusters)
+
+
+def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
+                profile: str = "thesis", duration_s: float | None = None,
+                progress: bool = False) -> RunResult:
+    """One closed-loop run; `duration_s` may shorten it (tests), never lengthen it."""
+    seed = scn.seed if seed is None else seed
+    model = load_vehicle_model()
+    voltage = scn.supply_voltage_v if scn.supply_voltage_v is not None else 14.8
+    sim = Simulator(load_vessel(profile=profile), scn.environment, seeds=seed,
+                    dt_s=1.0 / PHYSICS_HZ, ideal_actuators=ideal,
+                    fixed_voltage_v=scn.supply_voltage_v)
+    x0, y0, psi0, u0, v0, r0 = initial_pose(scn)
+    sim.X[0, 0], sim.X[0, 1], sim.X[0, 5] = x0, y0, psi0
+    sim.X[0, 6], sim.X[0, 7], sim.X[0, 11] = u0, v0, r0
+
+    cvx, cvy = scn.environment.current.velocity(0.0)
+    cfg = ControllerConfig(rate_hz=CONTROL_HZ, ideal_actuators=ideal,
+                           feedforward=(not ideal) and scn.feedforward_real,
+                           f_max_n=model.thrust_max_n, f_min_n=model.thrust_min_n,
+                           current_estimate_mps=(cvx, cvy))
+    gains = scn.gains_thesis if ideal else scn.gains_real
+    ctrl = TrackingController(scn.trajectory, gains, model, cfg)
+    monitor = EscMonitor()
+    statustext: list[tuple[float, str]] = []
+
+    duration = scn.duration_s if duration_s is None else min(duration_s, scn.duration_s)
+    n_ctrl = round(duration * CONTROL_HZ)
+    nsub = PHYSICS_HZ // CONTROL_HZ
+    runlog = RunLog(n_ctrl)
+    dt_c = 1.0 / CONTROL_HZ
+    failed_applied = False
+    wall0 = time.perf_counter()
+    bar = tqdm(total=n_ctrl, disable=not progress, unit="step", desc=scn.name, leave=False,
+               mininterval=0.5)
+    for k in range(n_ctrl):
+        t = k * dt_c
+        if not failed_applied and t >= scn.fail_at_s and scn.failed_thrusters:
+            for i in scn.failed_thrusters:
+                sim.set_fault(i, "dead")
+            if ideal:  # the thesis's controller is told; real runs must find out
+                ctrl.set_failed(scn.failed_thrusters)
+            failed_applied = True
+        truth = planar_truth(sim.X)[0]
+        state = VehicleState(t, truth[0], truth[1], truth[2], truth[3], truth[4], truth[5])
+        out = ctrl.update(state, float(sim.voltage_v[0]))
+        cmd = out.forces.f_n if ideal else out.pwm_us
+        if k == 0:  # started moving: the ESCs are already spun up to the first command
+            sim.thrust_n[0] = out.forces.f_n
+        row = runlog.row()
+        row[IDX["t_s"]:IDX["r_radps"] + 1] = (t, *truth)
+        row[IDX["xd_m"]], row[IDX["yd_m"]], row[IDX["psid_rad"]] = (
+            out.ref.x_m, out.ref.y_m, out.ref.psi_rad)
+        row[IDX["f1_cmd_n"]:IDX["f4_cmd_n"] + 1] = out.forces.f_n
+        row[IDX["pwm1_us"]:IDX["pwm4_us"] + 1] = cmd if not ideal else np.nan
+        row[IDX["saturated"]] = float(out.forces.saturated)
+        row[IDX["f_max_n"]], row[IDX["f_min_n"]] = out.f_limits_n
+        row[IDX["tau_x_n"]:IDX["tau_n_nm"] + 1] = (out.tau_cmd.X_n, out.tau_cmd.Y_n,
+                                                   out.tau_cmd.N_nm)
+        sim.step(cmd, nsub)
+        row[IDX["f1_n"]:IDX["f4_n"] + 1] = sim.thrust_n[0]
+        row[IDX["fdx_n"]:IDX["fdy_n"] + 1] = sim.U[0, 8:10]
+        row[IDX["voltage_v"]] = sim.voltage_v[0]
+        row[IDX["current_a"]] = sim.supply[0, 4]
+        if not ideal:
+            for i in monitor.update(out.pwm_us, sim.current_a[0], dt_c):
+                ctrl.set_failed(monitor.failed)
+                msg = (f"thruster {i + 1} failed: commanded {out.pwm_us[i]:.0f} us but draws "
+                       f"{sim.current_a[0, i]:.2f} A; excluded from allocation")
+                statustext.append((t, msg))
+                log.warning("t=%.2f s: %s", t, msg)
+        if sim.capsized[0]:
+            log.error("capsized at t=%.2f s; run stopped", sim.t_s)
+            break
+        if k % 100 == 0:
+            bar.update(100)
+    bar.close()
+    wall = time.perf_counter() - wall0
+    metrics = compute_metrics(runlog, scenario=scn.name, seed=seed, wall_time_s=wall,
+                              track_speed=scn.trajectory.speed_statistics(4001), ideal=ideal)
+    feas = feasibility_of(scn, model, voltage)
+    metrics["feasibility"] = feas.as_dict()
+    metrics["fit_box_excursions"] = int(sim.fit_excursions[0])
+    metrics["capsized"] = bool(sim.capsized[0])
+    metrics["failed_thrusters_detected"] = sorted(i + 1 for i in monitor.failed)
+    metrics["vessel_profile"] = profile
+    metrics["supply_voltage_v"] = scn.supply_voltage_v
+    return RunResult(scn, ideal, seed, metrics, runlog, feas, list(sim.events), statustext)
+
+
+def write_outputs(res: RunResult, out: Path, figures: bool = True) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
+    res.log.save_csv(str(out / "log.csv"))
+    events = [{"t_s": e.t_s, "kind": e.kind, "detail": e.detail} for e in res.events]
+    events += [{"t_s": t, "kind": "statustext", "detail": m} for t, m in res.statustext]
+    (out / "events.json").write_text(json.dumps(events, indent=1) + "\n")
+    title = f"{res.scenario.name} ({'ideal' if res.ideal else 'T200'})"
+    if figures:
+        write_figures(res.log, out, title)
+    m = res.metrics
+    f = m["feasibility"]
+    text = [f"# {title}\n", f"{res.scenario.description}\n",
+            row_table(res.scenario.name, m, res.scenario.thesis),
+            f"\nseed {res.seed}; {m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.1f} s "
+            f"({m['realtime_factor']:.0f}x real time); thrust saturated "
+            f"{m['thrust_saturated_fraction'] * 100:.1f} % of the time; energy "
+            f"{m['energy_wh']:.2f} Wh.\n",
+            f"\nReference feasibility (feedforward wrench vs the thrust envelope): peak "
+            f"{f['peak_envelope_fraction'] * 100:.0f} % at t = {f['peak_time_s']} s; "
+            f"over 100 % for {f['time_over_100pct_fraction'] * 100:.1f} % of the track"
+            + (f" (spans {f['spans_over_100pct_s']})" if f["spans_over_100pct_s"] else "")
+            + ".\n"]
+    (out / "report.md").write_text("".join(text))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="roboboat-offline", description=__doc__.splitlines()[0])
+    ap.add_argument("scenario", help="scenario TOML (e.g. missions/thesis/sim1.toml)")
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--ideal-actuators", action="store_true",
+                    help="the thesis's ideal thrusters (thrust = command) and gains")
+    ap.add_argument("--seed", type=int, default=None, help="disturbance seed (default: file)")
+    ap.add_argument("--profile", default="thesis", choices=("thesis", "realistic"),
+                    help="vessel profile (default thesis)")
+    ap.add_argument("--duration", type=float, default=None, help="stop early [s]")
+    ap.add_argument("--no-figures", action="store_true")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        scn = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"roboboat-offline: {exc}", file=sys.stderr)
+        return 2
+    res = run_offline(scn, ideal=args.ideal_actuators, seed=args.seed, profile=args.profile,
+                      duration_s=args.duration, progress=sys.stderr.isatty())
+    out = Path(args.out)
+    write_outputs(res, out, figures=not args.no_figures)
+    m = res.metrics
+    print(f"{scn.name}: mean e_xy {m['e_xy_m']['mean']:.3f} m, max {m['e_xy_m']['max']:.3f} m, "
+          f"mean |e_psi| {m['e_psi_deg']['mean']:.2f} deg, "
+          f"{m['realtime_factor']:.0f}x real time -> {out}")
+    return 0 if not math.isnan(m["e_xy_m"]["mean"]) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""Figures and tables of a run, like the thesis's (chapter 8), from the run log.
+
+Headless: matplotlib's Agg backend, PNG files. The markdown table puts a run beside
+the thesis's published row so a reader sees at once how close it came.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rehearsal.metrics import tracking_errors  # noqa: E402
+from rehearsal.runlog import RunLog  # noqa: E402
+
+FIGURES = ("path.png", "e_xy.png", "heading.png", "e_psi.png", "thrusts.png",
+           "disturbance.png")
+
+
+def write_figures(log: RunLog, out: Path, title: str) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    t = log.col("t_s")
+    e_xy, e_psi = tracking_errors(log)
+    written: list[Path] = []
+
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        p = out / name
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        written.append(p)
+
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    ax.plot(log.col("xd_m"), log.col("yd_m"), "k--", lw=1.2, label="desired")
+    ax.plot(log.col("x_m"), log.col("y_m"), "C0", lw=1.0, label="actual")
+    ax.plot(log.col("x_m")[0], log.col("y_m")[0], "go", label="start")
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(f"{title}: path")
+    save(fig, "path.png")
+
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(t, e_xy * 100, "C0")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("e_xy [cm]")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"{title}: position deviation (mean {np.mean(e_xy) * 100:.1f} cm)")
+    save(fig, "e_xy.png")
+
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(t, np.degrees(np.unwrap(log.col("psid_rad"))), "k--", lw=1.2, label="psi_d")
+    ax.plot(t, np.degrees(np.unwrap(log.col("psi_rad"))), "C0", lw=1.0, label="psi")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("heading [deg] (unwrapped)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(f"{title}: heading")
+    save(fig, "heading.png")
+
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(t, np.degrees(e_psi), "C3")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("e_psi [deg]")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"{title}: heading error (mean |e_psi| {np.mean(np.degrees(np.abs(e_psi))):.2f} deg)")
+    save(fig, "e_psi.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i in range(4):
+        ax.plot(t, log.col(f"f{i + 1}_n"), lw=0.9, label=f"Ft{i + 1}")
+    fmax, fmin = log.col("f_max_n"), log.col("f_min_n")
+    if np.all(np.isfinite(fmax)):
+        ax.plot(t, fmax, "k:", lw=1, label="limits")
+        ax.plot(t, fmin, "k:", lw=1)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("thrust [N]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(ncol=5, fontsize=8)
+    ax.set_title(f"{title}: thruster forces (saturated {np.mean(log.col('saturated')) * 100:.1f} % of the time)")
+    save(fig, "thrusts.png")
+
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(t, log.col("fdx_n"), label="F_dist n1")
+    ax.plot(t, log.col("fdy_n"), label="F_dist n2")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("force [N]")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(f"{title}: random disturbance")
+    save(fig, "disturbance.png")
+    return written
+
+
+def row_table(name: str, metrics: dict, thesis: dict | None) -> str:
+    """Markdown: this run beside the thesis's row."""
+    m = metrics
+    lines = ["| run | mean e_xy [m] | max | min | RMSE | mean abs(e_psi) [deg] |",
+             "|---|---|---|---|---|---|"]
+    if thesis:
+        lines.append(f"| thesis {name} | {thesis['mean_e_xy_m']:.3f} | {thesis['max_e_xy_m']:.3f} "
+                     f"| {thesis['min_e_xy_m']:.3f} | {thesis['rmse_e_xy_m']:.3f} "
+                     f"| {thesis['mean_abs_e_psi_deg']:.2f} |")
+    e = m["e_xy_m"]
+    lines.append(f"| this run ({m['actuators']}) | {e['mean']:.3f} | {e['max']:.3f} "
+                 f"| {e['min']:.3f} | {e['rmse']:.3f} | {m['e_psi_deg']['mean']:.2f} |")
+    return "\n".join(lines) + "\n"

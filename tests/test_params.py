@@ -1,0 +1,240 @@
+"""Parameter table, store and protocol (system.md "Parameter protocol").
+
+Table/store behaviour is checked in-process; the protocol over real UDP against the
+`tests.mavlink_vehicle_stub` process with pymavlink's client code.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+import time
+from pathlib import Path
+
+import pytest
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil
+
+from autopilot.params import (
+    DEFAULT_TABLE_PATH,
+    ParamFileError,
+    ParamProtocol,
+    ParamRangeError,
+    ParamStore,
+    ParamTableError,
+    load_param_table,
+)
+from tests.mavlink_vehicle_stub import VehicleStub
+
+M = mavutil.mavlink
+HOME = (47.3977419, 8.5455938, 488.0)
+REQUIRED = [
+    "PID_X_P", "PID_X_I", "PID_X_D", "PID_Y_P", "PID_Y_I", "PID_Y_D",
+    "PID_PSI_P", "PID_PSI_I", "PID_PSI_D", "LOS_TLAT", "THR_MAX_N", "THR_MIN_N",
+    "FB_SOURCE", "THR_DISABLE", "CTRL_RATE_HZ", "FF_ENABLE", "WP_SPEED_MPS",
+    "WP_RADIUS_M", "FS_GCS_TIMEOUT", "FS_GCS_ENABLE", "SYSID_THISMAV", "MIS_MAX_ITEMS",
+]
+
+
+def f32(v: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", v))[0]
+
+
+# --- table ---------------------------------------------------------------------------
+def test_table_has_required_params_with_16_char_ids_sorted_by_name():
+    specs = load_param_table()
+    names = [s.name for s in specs]
+    assert set(REQUIRED) <= set(names)
+    assert all(len(n) <= 16 for n in names)
+    assert names == sorted(names)
+    thr_max = next(s for s in specs if s.name == "THR_MAX_N")
+    assert (thr_max.type, thr_max.default, thr_max.unit) == ("float", 40.0, "N")
+
+
+def write_table(tmp_path: Path, body: str) -> Path:
+    p = tmp_path / "table.toml"
+    p.write_text(body)
+    return p
+
+
+GOOD_ROW = ('type = "float"\ndefault = 1.0\nmin = 0.0\nmax = 2.0\nunit = "s"\n'
+            'description = "x"\n')
+
+
+@pytest.mark.parametrize(
+    ("body", "names_field"),
+    [
+        ("[A]\n" + GOOD_ROW.replace("max = 2.0\n", ""), "[A].max: missing"),
+        ("[A]\n" + GOOD_ROW.replace("default = 1.0", "default = 3.0"), "[A].default"),
+        ("[A]\n" + GOOD_ROW.replace('"float"', '"double"'), "[A].type"),
+        ("[A]\n" + GOOD_ROW.replace('type = "float"', 'type = "int"'), "[A].default"),
+        ("[A]\n" + GOOD_ROW + "colour = 1\n", "[A].colour: unknown field"),
+        ("[ABCDEFGHIJKLMNOPQ]\n" + GOOD_ROW, "17 characters"),
+        ("[A]\n" + GOOD_ROW.replace("min = 0.0", "min = 5.0"), "[A].min"),
+    ],
+)
+def test_bad_table_error_names_file_param_and_field(tmp_path, body, names_field):
+    path = write_table(tmp_path, body)
+    with pytest.raises(ParamTableError) as err:
+        load_param_table(path)
+    assert str(path) in str(err.value) and names_field in str(err.value)
+
+
+# --- store ---------------------------------------------------------------------------
+def test_out_of_range_set_refused_with_range_and_old_value_kept(tmp_path):
+    store = ParamStore.from_table(persist_path=tmp_path / "p.toml")
+    calls = []
+    store.add_listener(lambda *a: calls.append(a))
+    with pytest.raises(ParamRangeError, match=r"THR_MAX_N: 99 outside range 0\.\.60 N"):
+        store.set("THR_MAX_N", 99.0)
+    with pytest.raises(ParamRangeError, match="not an integer"):
+        store.set("THR_DISABLE", 2.5)
+    assert store["THR_MAX_N"] == 40.0 and store["THR_DISABLE"] == 0
+    assert calls == [] and not (tmp_path / "p.toml").exists()
+
+
+def test_set_persists_atomically_and_calls_listeners(tmp_path):
+    path = tmp_path / "sub" / "p.toml"
+    store = ParamStore.from_table(persist_path=path)
+    calls = []
+    store.add_listener(lambda *a: calls.append(a))
+    assert store.set("LOS_TLAT", 2.5) == 2.5
+    assert store.set("THR_DISABLE", 5.0) == 5 and isinstance(store["THR_DISABLE"], int)
+    assert calls == [("LOS_TLAT", 5.0, 2.5), ("THR_DISABLE", 0, 5)]
+    assert sorted(p.name for p in path.parent.iterdir()) == ["p.toml"]  # no temp files left
+    again = ParamStore.from_table(persist_path=path)
+    assert again["LOS_TLAT"] == 2.5 and again["THR_DISABLE"] == 5
+    assert again.load_warnings == []
+
+
+def test_float32_echo_of_a_bound_is_accepted_as_the_bound(tmp_path):
+    store = ParamStore.from_table()
+    # WP_SPEED_MPS min 0.05 is not a float32; a client echoes float32(0.05) > 0.05.
+    assert f32(0.05) > 0.05
+    assert store.set("WP_SPEED_MPS", f32(0.05)) == 0.05
+
+
+def test_persisted_file_unknown_or_out_of_range_skipped_and_garbage_refused(tmp_path):
+    path = tmp_path / "p.toml"
+    path.write_text("GONE_PARAM = 1\nTHR_MAX_N = 500.0\nLOS_TLAT = 3.0\n")
+    store = ParamStore.from_table(persist_path=path)
+    assert store["LOS_TLAT"] == 3.0 and store["THR_MAX_N"] == 40.0
+    assert len(store.load_warnings) == 2 and "GONE_PARAM" in store.load_warnings[0]
+    path.write_text("LOS_TLAT = = 3\n")
+    with pytest.raises(ParamFileError, match=str(path)):
+        ParamStore.from_table(persist_path=path)
+
+
+# --- protocol over UDP ---------------------------------------------------------------
+def fetch_list(conn, timeout_s: float = 2.0) -> dict[int, tuple]:
+    """PARAM_REQUEST_LIST as a GCS does it: {index: (id, value, type, count, t_arrival)}."""
+    conn.mav.param_request_list_send(1, 1)
+    got: dict[int, tuple] = {}
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if m is None:
+            break
+        got[m.param_index] = (m.param_id, m.param_value, m.param_type, m.param_count,
+                              time.monotonic())
+        if len(got) == m.param_count:
+            break
+    return got
+
+
+def read_param(conn, name: str | None = None, index: int = -1):
+    conn.mav.param_request_read_send(1, 1, (name or "").encode(), index)
+    return conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2.0)
+
+
+def set_param(conn, name: str, value: float, mav_type: int = M.MAV_PARAM_TYPE_REAL32):
+    conn.mav.param_set_send(1, 1, name.encode(), value, mav_type)
+    return conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2.0)
+
+
+@pytest.fixture(scope="module")
+def vehicle(tmp_path_factory):
+    with VehicleStub(tmp_path_factory.mktemp("params") / "params.toml", HOME) as v:
+        conn = v.connect()
+        yield v, conn
+        conn.close()
+
+
+def test_param_list_complete_constant_count_stable_indices_c_cast(vehicle):
+    _, conn = vehicle
+    specs = load_param_table(DEFAULT_TABLE_PATH)
+    first = fetch_list(conn)
+    second = fetch_list(conn)
+    assert sorted(first) == list(range(len(specs)))
+    assert {v[3] for v in first.values()} == {len(specs)}  # param_count constant
+    assert [first[i][0] for i in range(len(specs))] == [s.name for s in specs]
+    assert [second[i][0] for i in range(len(specs))] == [s.name for s in specs]
+    for i, s in enumerate(specs):
+        pid, value, mav_type, _, _ = first[i]
+        expected_type = M.MAV_PARAM_TYPE_INT32 if s.type == "int" else M.MAV_PARAM_TYPE_REAL32
+        assert mav_type == expected_type, pid
+        assert value == f32(float(s.default)), pid  # ints C-cast: value is the number
+
+
+def test_param_list_is_paced_in_chunks_not_one_burst(vehicle):
+    _, conn = vehicle
+    got = fetch_list(conn)
+    times = sorted(v[4] for v in got.values())
+    chunks = math.ceil(len(got) / 10)  # ParamProtocol default: 10 per 20 ms
+    assert times[-1] - times[0] >= (chunks - 1) * 0.02 * 0.9
+
+
+def test_read_by_id_and_by_index_agree(vehicle):
+    _, conn = vehicle
+    by_id = read_param(conn, "PID_PSI_P")
+    assert by_id is not None and by_id.param_id == "PID_PSI_P" and by_id.param_value == 14.0
+    by_index = read_param(conn, index=by_id.param_index)
+    assert by_index is not None and by_index.param_id == "PID_PSI_P"
+
+
+def test_out_of_range_set_answered_with_old_value_and_statustext_range(vehicle):
+    _, conn = vehicle
+    reply = set_param(conn, "THR_MAX_N", 99.0)
+    assert reply is not None and reply.param_id == "THR_MAX_N" and reply.param_value == 40.0
+    text = conn.recv_match(type="STATUSTEXT", blocking=True, timeout=2.0)
+    assert text is not None and "THR_MAX_N" in text.text and "0..60" in text.text
+    assert read_param(conn, "THR_MAX_N").param_value == 40.0
+
+
+def test_unknown_param_set_answered_by_statustext(vehicle):
+    _, conn = vehicle
+    conn.mav.param_set_send(1, 1, b"NO_SUCH_PARAM", 1.0, M.MAV_PARAM_TYPE_REAL32)
+    text = conn.recv_match(type=["STATUSTEXT", "PARAM_VALUE"], blocking=True, timeout=2.0)
+    assert text is not None and text.get_type() == "STATUSTEXT"
+    assert "NO_SUCH_PARAM" in text.text
+
+
+def test_change_made_by_the_loop_is_broadcast_on_next_tick():
+    store = ParamStore.from_table()
+    proto = ParamProtocol(store)
+    assert proto.tick(0.0) == []
+    store.set("WP_RADIUS_M", 2.0)
+    (msg,) = proto.tick(0.01)
+    assert (msg.param_id, msg.param_value, msg.param_count) == ("WP_RADIUS_M", 2.0, store.count)
+    assert proto.tick(0.02) == []
+
+
+def test_valid_set_persists_across_restart_of_the_vehicle_process(tmp_path):
+    params_file = tmp_path / "params.toml"
+    with VehicleStub(params_file, HOME) as stub:
+        conn = stub.connect()
+        reply = set_param(conn, "LOS_TLAT", 2.5)
+        assert reply is not None and reply.param_value == 2.5
+        reply = set_param(conn, "THR_DISABLE", 5.0, M.MAV_PARAM_TYPE_INT32)
+        assert reply is not None and reply.param_value == 5.0
+        assert reply.param_type == M.MAV_PARAM_TYPE_INT32
+        conn.close()
+    with VehicleStub(params_file, HOME) as restarted:
+        conn2 = restarted.connect()
+        assert read_param(conn2, "LOS_TLAT").param_value == 2.5
+        assert read_param(conn2, "THR_DISABLE").param_value == 5.0
+        listing = fetch_list(conn2)
+        assert listing[reply.param_index][0] == "THR_DISABLE"  # same index after restart
+        conn2.close()
