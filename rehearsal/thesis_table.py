@@ -1,0 +1,89 @@
+"""`roboboat-thesis-table`: all nine thesis runs, thesis vs ideal vs real T200s.
+
+    roboboat-thesis-table --out runs/thesis [--jobs 2] [--no-figures]
+
+Each run's folder (metrics.json, figures, report.md, log.csv) is written under OUT, and
+the summary table (markdown) is printed and saved as OUT/table.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from importlib import resources
+from pathlib import Path
+
+from rehearsal.offline import run_offline, write_outputs
+from rehearsal.scenario import load_scenario
+
+SIMS = tuple(range(1, 10))
+
+
+def default_thesis_dir() -> Path:
+    """missions/thesis next to the package (a source checkout) or the working directory."""
+    here = Path(str(resources.files("rehearsal"))).parent / "missions" / "thesis"
+    return here if here.is_dir() else Path("missions/thesis")
+
+
+def _one(job: tuple[str, bool, str, bool]) -> dict:
+    path, ideal, out, figures = job
+    scn = load_scenario(path)
+    res = run_offline(scn, ideal=ideal)
+    folder = Path(out) / f"{scn.name}-{'ideal' if ideal else 't200'}"
+    write_outputs(res, folder, figures=figures)
+    return {"sim": scn.name, "ideal": ideal, "metrics": res.metrics, "thesis": scn.thesis}
+
+
+def format_table(rows: list[dict]) -> str:
+    by = {(r["sim"], r["ideal"]): r for r in rows}
+    out = ["| sim | thesis mean / max e_xy [m] | thesis mean abs(e_psi) [deg] "
+           "| ideal mean / max e_xy | ideal abs(e_psi) | T200 mean / max e_xy "
+           "| T200 abs(e_psi) | T200 vs thesis | envelope peak | saturated |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for s in SIMS:
+        name = f"sim{s}"
+        if (name, False) not in by:
+            continue
+        th = by[(name, False)]["thesis"]
+        ideal = by.get((name, True), {}).get("metrics")
+        real = by[(name, False)]["metrics"]
+        feas = real["feasibility"]["peak_envelope_fraction"]
+        verdict = ("better" if real["e_xy_m"]["mean"] <= th["mean_e_xy_m"] else
+                   "worse" + (" (infeasible ref.)" if feas > 1.0 else ""))
+        iv = (f"{ideal['e_xy_m']['mean']:.3f} / {ideal['e_xy_m']['max']:.3f} | "
+              f"{ideal['e_psi_deg']['mean']:.2f}") if ideal else "– | –"
+        out.append(
+            f"| {s} | {th['mean_e_xy_m']:.3f} / {th['max_e_xy_m']:.3f} | "
+            f"{th['mean_abs_e_psi_deg']:.2f} | {iv} | "
+            f"{real['e_xy_m']['mean']:.3f} / {real['e_xy_m']['max']:.3f} | "
+            f"{real['e_psi_deg']['mean']:.2f} | {verdict} | {feas * 100:.0f} % | "
+            f"{real['thrust_saturated_fraction'] * 100:.1f} % |")
+    return "\n".join(out) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="roboboat-thesis-table",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="runs/thesis")
+    ap.add_argument("--dir", default=None, help="folder of sim1.toml ... sim9.toml")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--real-only", action="store_true")
+    args = ap.parse_args(argv)
+    folder = Path(args.dir) if args.dir else default_thesis_dir()
+    jobs = [(str(folder / f"sim{s}.toml"), ideal, args.out, not args.no_figures)
+            for s in SIMS for ideal in ((False,) if args.real_only else (True, False))]
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        rows = list(pool.map(_one, jobs))
+    table = format_table(rows)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    (Path(args.out) / "table.md").write_text(table)
+    (Path(args.out) / "all_metrics.json").write_text(json.dumps(rows, indent=1) + "\n")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
