@@ -29,6 +29,8 @@ class Feasibility:
     over_fraction_of_time: float
     t_s: np.ndarray
     fraction: np.ndarray
+    peak_planar_force_n: float = 0.0  # max |[X, Y]| of the feedforward wrench
+    peak_yaw_moment_nm: float = 0.0
 
     def as_dict(self) -> dict:
         return {
@@ -36,6 +38,8 @@ class Feasibility:
             "peak_time_s": round(self.peak_time_s, 2),
             "spans_over_100pct_s": [[round(a, 2), round(b, 2)] for a, b in self.over_spans_s],
             "time_over_100pct_fraction": round(self.over_fraction_of_time, 4),
+            "peak_planar_force_n": round(self.peak_planar_force_n, 2),
+            "peak_yaw_moment_nm": round(self.peak_yaw_moment_nm, 2),
         }
 
 
@@ -46,10 +50,14 @@ def check_reference(trajectory: Trajectory, model: VehicleModel, cfg: Allocation
     failed = tuple(failed)
     t = np.arange(0.0, trajectory.duration_s + 1e-9, dt_s)
     frac = np.empty_like(t)
+    planar = np.empty_like(t)
+    yaw = np.empty_like(t)
     for i, ti in enumerate(t):
         ref = trajectory.sample(float(ti))
         tau = reference_wrench(ref, ref.psi_rad, current_vx_mps, current_vy_mps, model)
         frac[i] = thrust_envelope_fraction(tau.as_array(), cfg, failed)
+        planar[i] = np.hypot(tau.X_n, tau.Y_n)
+        yaw[i] = abs(tau.N_nm)
     over = frac > 1.0
     spans = []
     start = None
@@ -62,4 +70,5 @@ def check_reference(trajectory: Trajectory, model: VehicleModel, cfg: Allocation
     if start is not None:
         spans.append((float(start), float(t[-1])))
     k = int(np.argmax(frac))
-    return Feasibility(float(frac[k]), float(t[k]), tuple(spans), float(np.mean(over)), t, frac)
+    return Feasibility(float(frac[k]), float(t[k]), tuple(spans), float(np.mean(over)), t, frac,
+                       float(np.max(planar)), float(np.max(yaw)))

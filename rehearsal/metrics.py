@@ -35,6 +35,7 @@ def compute_metrics(log: RunLog, *, scenario: str, seed: int, wall_time_s: float
     power_w = log.col("voltage_v") * log.col("current_a")
     speed = np.hypot(log.col("vx_mps"), log.col("vy_mps"))
     f = log.cols("f1_n", "f2_n", "f3_n", "f4_n")
+    tau_xy = np.hypot(log.col("tau_x_n"), log.col("tau_y_n"))
     return {
         "scenario": scenario,
         "seed": seed,
@@ -56,6 +57,10 @@ def compute_metrics(log: RunLog, *, scenario: str, seed: int, wall_time_s: float
                              "min": float(np.min(speed))},
         "energy_wh": float(np.sum(power_w) * dt / 3600.0),
         "peak_thrust_n": float(np.max(np.abs(f))),
+        # what the loop asked for: compare with the thesis's Kp * mean e_xy (README)
+        "tau_xy_n": {"mean": float(np.mean(tau_xy)), "max": float(np.max(tau_xy))},
+        "tau_n_nm": {"mean": float(np.mean(np.abs(log.col("tau_n_nm")))),
+                     "max": float(np.max(np.abs(log.col("tau_n_nm"))))},
         "samples": int(log.n),
     }
 

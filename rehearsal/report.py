@@ -11,11 +11,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from rehearsal.metrics import tracking_errors  # noqa: E402
-from rehearsal.runlog import RunLog  # noqa: E402
+from rehearsal.metrics import tracking_errors
+from rehearsal.runlog import RunLog
 
 FIGURES = ("path.png", "e_xy.png", "heading.png", "e_psi.png", "thrusts.png",
            "disturbance.png")
@@ -69,7 +69,8 @@ def write_figures(log: RunLog, out: Path, title: str) -> list[Path]:
     ax.set_xlabel("t [s]")
     ax.set_ylabel("e_psi [deg]")
     ax.grid(True, alpha=0.3)
-    ax.set_title(f"{title}: heading error (mean |e_psi| {np.mean(np.degrees(np.abs(e_psi))):.2f} deg)")
+    mean_psi = np.mean(np.degrees(np.abs(e_psi)))
+    ax.set_title(f"{title}: heading error (mean |e_psi| {mean_psi:.2f} deg)")
     save(fig, "e_psi.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -83,7 +84,8 @@ def write_figures(log: RunLog, out: Path, title: str) -> list[Path]:
     ax.set_ylabel("thrust [N]")
     ax.grid(True, alpha=0.3)
     ax.legend(ncol=5, fontsize=8)
-    ax.set_title(f"{title}: thruster forces (saturated {np.mean(log.col('saturated')) * 100:.1f} % of the time)")
+    sat_pct = np.mean(log.col("saturated")) * 100
+    ax.set_title(f"{title}: thruster forces (saturated {sat_pct:.1f} % of the time)")
     save(fig, "thrusts.png")
 
     fig, ax = plt.subplots(figsize=(7, 3.2))

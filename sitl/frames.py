@@ -117,3 +117,94 @@ def body_velocity_for(vx_mps: float, vy_mps: float, psi_rad: float) -> tuple[flo
     """Body (u, v) of a level hull at heading psi moving with ENU velocity (vx, vy)."""
     c, s = math.cos(psi_rad), math.sin(psi_rad)
     return c * vx_mps + s * vy_mps, -s * vx_mps + c * vy_mps
+
+
+# ---- geodesy at the MAVLink edge: local ENU about home <-> WGS-84 (appended, issue 4) ----
+# The sitl reports positions relative to home (the local ENU origin); HIL_GPS and
+# HIL_STATE_QUATERNION carry WGS-84 latitude/longitude. pymap3d is the reference; its
+# exact conversion costs ~100-250 us a call, so the per-frame path uses a quadratic
+# Taylor map fitted to pymap3d around home (error < 1e-9 deg ~ 0.1 mm within 1 km,
+# checked by tests/test_sitl_process.py), far below the 1e-7 deg quantisation of HIL_GPS.
+
+
+def enu_to_geodetic(e_m: float, n_m: float, u_m: float,
+                    home: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Local ENU [m] about home (lat deg, lon deg, alt m) -> (lat deg, lon deg, alt m), exact."""
+    import pymap3d
+
+    lat, lon, alt = pymap3d.enu2geodetic(e_m, n_m, u_m, home[0], home[1], home[2], deg=True)
+    return float(lat), float(lon), float(alt)
+
+
+def geodetic_to_enu(lat_deg: float, lon_deg: float, alt_m: float,
+                    home: tuple[float, float, float]) -> tuple[float, float, float]:
+    """(lat deg, lon deg, alt m) -> local ENU [m] about home, exact (pymap3d)."""
+    import pymap3d
+
+    e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, home[0], home[1], home[2], deg=True)
+    return float(e), float(n), float(u)
+
+
+def _quadratic_basis(e: float, n: float, u: float) -> tuple[float, ...]:
+    return (1.0, e, n, u, e * e, n * n, u * u, e * n, e * u, n * u)
+
+
+def geodetic_quadratic_map(home: tuple[float, float, float],
+                           span_m: float = 500.0) -> np.ndarray:
+    """(3, 10) coefficients of lat, lon, alt as quadratics in local (e, n, u) [m].
+
+    Least-squares fit to pymap3d on a 5 x 5 x 3 grid spanning +-span_m horizontally and
+    +-10 m vertically; the fitted map stays accurate to ~1e-9 deg well beyond the span.
+    Latitude and longitude are fitted as offsets from home to keep the fit well scaled.
+    """
+    es = np.linspace(-span_m, span_m, 5)
+    us = np.array([-10.0, 0.0, 10.0])
+    rows, vals = [], []
+    for e in es:
+        for n in es:
+            for u in us:
+                lat, lon, alt = enu_to_geodetic(e, n, u, home)
+                rows.append(_quadratic_basis(e, n, u))
+                vals.append((lat - home[0], lon - home[1], alt - home[2]))
+    coef, *_ = np.linalg.lstsq(np.array(rows), np.array(vals), rcond=None)
+    out = coef.T.copy()
+    out[0, 0] += home[0]
+    out[1, 0] += home[1]
+    out[2, 0] += home[2]
+    return out
+
+
+def enu_to_geodetic_quadratic(coef: np.ndarray, e_m: float, n_m: float,
+                              u_m: float) -> tuple[float, float, float]:
+    """Evaluate a `geodetic_quadratic_map` at local ENU (e, n, u) [m] -> (lat, lon, alt)."""
+    b = _quadratic_basis(e_m, n_m, u_m)
+    c0, c1, c2 = coef.tolist()
+    return (sum(c * x for c, x in zip(c0, b, strict=True)),
+            sum(c * x for c, x in zip(c1, b, strict=True)),
+            sum(c * x for c, x in zip(c2, b, strict=True)))
+
+
+def quaternion_of_rotation(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method).
+
+    Same result as `quaternion_ned_frd` for R = R_ned_frd(...) (scipy's from_matrix), at
+    ~2 us instead of ~100 us, which matters at thousands of frames per second.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
+    tr = m00 + m11 + m22
+    if tr >= max(m00, m11, m22):
+        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * math.sqrt(max(1.0 + m00 - m11 - m22, 0.0))
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 >= m22:
+        s = 2.0 * math.sqrt(max(1.0 + m11 - m00 - m22, 0.0))
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + m22 - m00 - m11, 0.0))
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        norm = -norm
+    return w / norm, x / norm, y / norm, z / norm

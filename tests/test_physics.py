@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -123,7 +124,7 @@ def test_hydrostatics_non_conservative_loop_circulation_is_small_and_reported():
     path = ([(z, ts[0]) for z in zs] + [(zs[-1], t) for t in ts]
             + [(z, ts[-1]) for z in zs[::-1]] + [(zs[0], t) for t in ts[::-1]])
     work = 0.0
-    for (z0, t0), (z1, t1) in zip(path[:-1], path[1:], strict=True):
+    for (z0, t0), (z1, t1) in itertools.pairwise(path):
         q = 0.5 * (generalized_hydrostatics(P, z0, 0.0, t0)
                    + generalized_hydrostatics(P, z1, 0.0, t1))
         work += q[0] * (z1 - z0) + q[2] * (t1 - t0)

@@ -1,0 +1,252 @@
+"""The autopilot's end of the simulator link (PX4 simulator MAVLink API, contract issue 4).
+
+One UDP socket, bound to an ephemeral loopback port, sending to the simulator
+(127.0.0.1:4560 by default); the simulator learns our address from the first packet,
+which is why a HEARTBEAT goes out at 1 Hz wall clock from the start. Never blocks:
+`receive()` drains what is queued and returns the frames completed by it.
+
+A frame is the set of messages the simulator sends for one control period. It is
+complete when both HIL_SENSOR and ODOMETRY with the same time_usec have arrived;
+HIL_GPS / ESC_TELEMETRY_1_TO_4 received before that completion belong to it (so, for a
+deterministic lockstep run, the simulator sends them before the later of the pair, or
+in the same datagram). HIL_STATE_QUATERNION (ground truth for display) is not used by
+the loop. Re-sent frames (lockstep waiting at t = 0) complete again with the same
+time; the vehicle decides whether to answer (only once per time).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+from dataclasses import dataclass
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from autopilot.frames import (  # noqa: E402
+    geodetic_to_local_enu,
+    ned_heading_to_enu_yaw,
+    planar_from_odometry,
+    unwrap_near,
+    wrap_pi,
+)
+
+M = mavlink
+DEFAULT_SIM_PORT = 4560
+HEARTBEAT_PERIOD_S = 1.0
+PWM_NEUTRAL_US = 1500.0
+PWM_HALF_RANGE_US = 400.0  # controls -1..1 <-> 1100..1900 us
+_RECV_BYTES = 65535
+
+
+@dataclass(frozen=True, slots=True)
+class EscSample:
+    """One ESC_TELEMETRY_1_TO_4: per thruster (thesis order 1..4)."""
+
+    voltage_v: float  # mean of the four (one battery)
+    current_a: np.ndarray
+    rpm: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class GpsFix:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    vn_mps: float
+    ve_mps: float
+    fix_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class SensorFrame:
+    """What one frame told the autopilot. truth: (x, y, psi (continuous), vx, vy,
+    psi_dot) in ENU from ODOMETRY; gyro, accel FRD; mag gauss FRD."""
+
+    time_usec: int
+    truth: tuple[float, float, float, float, float, float]
+    gyro_frd_radps: tuple[float, float, float]
+    accel_frd_mps2: tuple[float, float, float]
+    mag_frd_gauss: tuple[float, float, float]
+    esc: EscSample | None
+    gps: GpsFix | None
+
+    @property
+    def t_s(self) -> float:
+        return self.time_usec * 1e-6
+
+
+def actuator_message(time_usec: int, pwm_us: np.ndarray | None, armed: bool
+                     ) -> mavlink.MAVLink_hil_actuator_controls_message:
+    """HIL_ACTUATOR_CONTROLS answering frame time_usec (contract: controls[k] =
+    (pwm_k - 1500) / 400 for thrusters k = 0..3, 0 when disarmed; mode = armed flag +
+    custom mode enabled; flags bit 0 = lockstep capable)."""
+    controls = [0.0] * 16
+    if armed and pwm_us is not None:
+        for k in range(4):
+            controls[k] = (float(pwm_us[k]) - PWM_NEUTRAL_US) / PWM_HALF_RANGE_US
+    mode = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    return M.MAVLink_hil_actuator_controls_message(int(time_usec), controls, mode, 1)
+
+
+class SimClient:
+    """Non-blocking simulator link: `receive()` frames, `send_actuators()`, `tick()`."""
+
+    def __init__(self, sim_host: str = "127.0.0.1", sim_port: int = DEFAULT_SIM_PORT,
+                 sysid: int = 1, compid: int = 1):
+        self.sim_addr = (sim_host, sim_port)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+        self._sensor: dict[int, mavlink.MAVLink_hil_sensor_message] = {}
+        self._odom: dict[int, mavlink.MAVLink_odometry_message] = {}
+        self._esc: EscSample | None = None
+        self._gps: GpsFix | None = None
+        self._psi_prev: float | None = None
+        self._next_heartbeat_s = 0.0
+        self.last_rx_wall_s: float | None = None
+        self.bad_packets = 0
+        self.frames_received = 0
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def close(self) -> None:
+        self.sock.close()
+
+    # --- send -----------------------------------------------------------------------
+    def _send(self, msg) -> None:
+        try:
+            self.sock.sendto(msg.pack(self.mav), self.sim_addr)
+        except OSError:
+            pass  # no simulator (yet): the link is datagram, nothing to tear down
+
+    def send_actuators(self, time_usec: int, pwm_us: np.ndarray | None, armed: bool) -> None:
+        self._send(actuator_message(time_usec, pwm_us, armed))
+
+    def tick(self, now_s: float) -> None:
+        """HEARTBEAT at 1 Hz wall clock (also how the simulator learns our address)."""
+        if now_s >= self._next_heartbeat_s:
+            self._send(M.MAVLink_heartbeat_message(
+                M.MAV_TYPE_SURFACE_BOAT, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, M.MAV_STATE_ACTIVE, 3))
+            self._next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S
+
+    def alive(self, now_s: float, timeout_s: float = 1.5) -> bool:
+        """A frame arrived within timeout_s of wall time (lockstep waits re-send at 10 Hz)."""
+        return self.last_rx_wall_s is not None and now_s - self.last_rx_wall_s <= timeout_s
+
+    # --- receive --------------------------------------------------------------------
+    def receive(self, now_s: float) -> list[SensorFrame]:
+        """Drain the socket; return the frames completed, in arrival order."""
+        frames: list[SensorFrame] = []
+        while True:
+            try:
+                data = self.sock.recv(_RECV_BYTES)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break  # e.g. ICMP port unreachable before the simulator is up
+            try:
+                msgs = self._parser.parse_buffer(data) or []
+            except mavlink.MAVError:
+                self.bad_packets += 1
+                continue
+            for msg in msgs:
+                frame = self._on_message(msg)
+                if frame is not None:
+                    frames.append(frame)
+        if frames:
+            self.last_rx_wall_s = now_s
+            self.frames_received += len(frames)
+        return frames
+
+    def _on_message(self, msg) -> SensorFrame | None:
+        kind = msg.get_type()
+        if kind == "HIL_SENSOR":
+            self._sensor[msg.time_usec] = msg
+            return self._complete(msg.time_usec)
+        if kind == "ODOMETRY":
+            self._odom[msg.time_usec] = msg
+            return self._complete(msg.time_usec)
+        if kind == "ESC_TELEMETRY_1_TO_4":
+            self._esc = EscSample(float(np.mean(msg.voltage)) * 0.01,
+                                  np.asarray(msg.current, dtype=float) * 0.01,
+                                  np.asarray(msg.rpm, dtype=float))
+        elif kind == "HIL_GPS":
+            self._gps = GpsFix(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3,
+                               msg.vn * 0.01, msg.ve * 0.01, int(msg.fix_type))
+        elif kind == "BAD_DATA":
+            self.bad_packets += 1
+        return None
+
+    def _complete(self, time_usec: int) -> SensorFrame | None:
+        if time_usec not in self._sensor or time_usec not in self._odom:
+            return None
+        s, o = self._sensor.pop(time_usec), self._odom.pop(time_usec)
+        for stale in [t for t in self._sensor if t < time_usec]:
+            del self._sensor[stale]
+        for stale in [t for t in self._odom if t < time_usec]:
+            del self._odom[stale]
+        x, y, psi, vx, vy, r = planar_from_odometry(
+            o.x, o.y, o.vx, o.vy, tuple(o.q), (o.rollspeed, o.pitchspeed, o.yawspeed))
+        if self._psi_prev is not None:
+            psi = unwrap_near(psi, self._psi_prev)
+        self._psi_prev = psi
+        frame = SensorFrame(time_usec, (x, y, psi, vx, vy, r),
+                            (s.xgyro, s.ygyro, s.zgyro), (s.xacc, s.yacc, s.zacc),
+                            (s.xmag, s.ymag, s.zmag), self._esc, self._gps)
+        self._esc = self._gps = None
+        return frame
+
+
+class ComplementaryEstimator:
+    """FB_SOURCE = 1: the boat's own planar estimate from HIL_SENSOR and HIL_GPS.
+
+    Heading: gyro yaw rate integrated, pulled toward the compass heading (level-hull
+    approximation, magnetic declination assumed 0) with gain k_psi per frame. Position
+    and velocity: velocity integrated between fixes, pulled toward each GPS fix (k_pos,
+    k_vel). Simple by design (contract: truth is what reproduction runs use).
+    """
+
+    def __init__(self, home: tuple[float, float, float], k_psi: float = 0.02,
+                 k_pos: float = 0.3, k_vel: float = 0.5):
+        self.home = home
+        self.k_psi, self.k_pos, self.k_vel = k_psi, k_pos, k_vel
+        self.state: list[float] | None = None  # x, y, psi, vx, vy, r
+        self._t_s: float | None = None
+
+    def update(self, frame: SensorFrame) -> tuple[float, float, float, float, float, float]:
+        mx, my, _ = frame.mag_frd_gauss
+        psi_mag = ned_heading_to_enu_yaw(math.atan2(-my, mx))
+        r = -frame.gyro_frd_radps[2]  # FRD z is down: ENU yaw rate is its negative
+        if self.state is None:
+            x = y = 0.0
+            if frame.gps is not None:
+                x, y, _ = geodetic_to_local_enu(frame.gps.lat_deg, frame.gps.lon_deg,
+                                                self.home[2], self.home)
+            self.state = [x, y, psi_mag, 0.0, 0.0, r]
+            self._t_s = frame.t_s
+            return tuple(self.state)  # type: ignore[return-value]
+        dt = max(frame.t_s - (self._t_s or frame.t_s), 0.0)
+        self._t_s = frame.t_s
+        st = self.state
+        st[0] += st[3] * dt
+        st[1] += st[4] * dt
+        st[2] += r * dt
+        st[2] += self.k_psi * wrap_pi(psi_mag - st[2])
+        st[5] = r
+        if frame.gps is not None and frame.gps.fix_type >= 3:
+            gx, gy, _ = geodetic_to_local_enu(frame.gps.lat_deg, frame.gps.lon_deg,
+                                              self.home[2], self.home)
+            st[0] += self.k_pos * (gx - st[0])
+            st[1] += self.k_pos * (gy - st[1])
+            st[3] += self.k_vel * (frame.gps.ve_mps - st[3])
+            st[4] += self.k_vel * (frame.gps.vn_mps - st[4])
+        return tuple(st)  # type: ignore[return-value]
