@@ -23,6 +23,7 @@ from autopilot.allocation import (
     allocate_pinv,
     allocate_saturating,
 )
+from autopilot.disturbance_observer import DisturbanceObserver
 from autopilot.feedforward import Feedforward
 from autopilot.gains import Gains
 from autopilot.los import guidance_for
@@ -45,6 +46,8 @@ class ControllerConfig:
     f_max_n: float = 40.0
     f_min_n: float = -30.0
     current_estimate_mps: tuple[float, float] = (0.0, 0.0)  # believed water current, ENU
+    disturbance_observer: bool = False  # cancel the estimated unmodelled force (real only)
+    dob_filter_s: float = 0.1  # truth feedback; raise it for a noisy estimate
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +80,9 @@ class TrackingController:
                                        f_max_n=self.config.f_max_n,
                                        f_min_n=self.config.f_min_n)
         self._alloc_v: float | None = None
+        self.dob = (DisturbanceObserver(model, self.config.dob_filter_s, cvx, cvy)
+                    if self.config.disturbance_observer and not self.config.ideal_actuators
+                    else None)
 
     def set_failed(self, failed: Iterable[int]) -> None:
         """Exclude thrusters (0..3) from allocation from now on."""
@@ -95,6 +101,11 @@ class TrackingController:
         ref = self.guidance.reference(state)
         tau_pid = self.pid.update(ref, state, 1.0 / self.config.rate_hz)
         tau_ff = self.feedforward.update(ref, state)
+        dt = 1.0 / self.config.rate_hz
+        if self.dob is not None:
+            comp = self.dob.update(state, dt)
+            tau_ff = Wrench(tau_ff.X_n + comp.X_n, tau_ff.Y_n + comp.Y_n,
+                            tau_ff.N_nm + comp.N_nm)
         tau = Wrench(tau_pid.X_n + tau_ff.X_n, tau_pid.Y_n + tau_ff.Y_n,
                      tau_pid.N_nm + tau_ff.N_nm)
         if self.config.ideal_actuators:
@@ -104,6 +115,8 @@ class TrackingController:
         cfg = self._limits(voltage_v)
         forces = allocate_saturating(tau.as_array(), cfg, self.failed)
         self.pid.feedback_saturation(tau, forces.tau_achieved, forces.saturated)
+        if self.dob is not None:
+            self.dob.commanded(forces.tau_achieved, dt)
         pwm = np.asarray(thrust_to_pwm(forces.f_n, voltage_v), dtype=float)
         for i in self.failed:
             pwm[i] = 1500.0  # an excluded thruster is commanded neutral

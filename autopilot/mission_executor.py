@@ -253,10 +253,13 @@ class PlanProgress:
         self._next = 0
 
     @property
-    def current_seq(self) -> int:
+    def target(self) -> NavTarget:
         """The item being executed (the last one once all are reached)."""
-        k = min(self._next, len(self.plan.targets) - 1)
-        return self.plan.targets[k].seq
+        return self.plan.targets[min(self._next, len(self.plan.targets) - 1)]
+
+    @property
+    def current_seq(self) -> int:
+        return self.target.seq
 
     @property
     def reached_all(self) -> bool:

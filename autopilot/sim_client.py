@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from autopilot.frames import (  # noqa: E402
+from autopilot.frames import (
     geodetic_to_local_enu,
     ned_heading_to_enu_yaw,
     planar_from_odometry,
@@ -73,6 +73,10 @@ class SensorFrame:
     mag_frd_gauss: tuple[float, float, float]
     esc: EscSample | None
     gps: GpsFix | None
+    pos_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # for telemetry
+    vel_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    q_ned_frd: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    rates_frd_radps: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def t_s(self) -> float:
@@ -194,14 +198,16 @@ class SimClient:
             del self._sensor[stale]
         for stale in [t for t in self._odom if t < time_usec]:
             del self._odom[stale]
-        x, y, psi, vx, vy, r = planar_from_odometry(
-            o.x, o.y, o.vx, o.vy, tuple(o.q), (o.rollspeed, o.pitchspeed, o.yawspeed))
+        q = tuple(o.q)
+        rates = (o.rollspeed, o.pitchspeed, o.yawspeed)
+        x, y, psi, vx, vy, r = planar_from_odometry(o.x, o.y, o.vx, o.vy, q, rates)
         if self._psi_prev is not None:
             psi = unwrap_near(psi, self._psi_prev)
         self._psi_prev = psi
         frame = SensorFrame(time_usec, (x, y, psi, vx, vy, r),
                             (s.xgyro, s.ygyro, s.zgyro), (s.xacc, s.yacc, s.zacc),
-                            (s.xmag, s.ymag, s.zmag), self._esc, self._gps)
+                            (s.xmag, s.ymag, s.zmag), self._esc, self._gps,
+                            (o.x, o.y, o.z), (o.vx, o.vy, o.vz), q, rates)
         self._esc = self._gps = None
         return frame
 

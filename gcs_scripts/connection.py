@@ -74,6 +74,7 @@ class Link:
     statustext: list[StatusText] = field(default_factory=list)
     on_statustext: Callable[[StatusText], None] | None = None
     _ftp_replies: list[tuple[int, int, bytes]] = field(default_factory=list)
+    _next_beat_s: float = 0.0
 
     def __post_init__(self) -> None:
         self.conn.message_hooks.append(self._hook)
@@ -95,6 +96,7 @@ class Link:
         """The next message of `types` from the vehicle satisfying `predicate`, or None."""
         deadline = time.monotonic() + timeout_s
         while (left := deadline - time.monotonic()) > 0:
+            self.keep_alive()
             msg = self.conn.recv_match(type=types, blocking=True, timeout=min(left, 0.2))
             if msg is None or msg.get_srcSystem() != self.target_system:
                 continue
@@ -102,8 +104,13 @@ class Link:
                 return msg
         return None
 
-    def send_heartbeat(self) -> None:
-        self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    def keep_alive(self) -> None:
+        """Our GCS heartbeat at 1 Hz while we wait: a vehicle with a GCS-loss failsafe
+        must not think we left."""
+        now = time.monotonic()
+        if now >= self._next_beat_s:
+            self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self._next_beat_s = now + 1.0
 
     # --- commands ----------------------------------------------------------------------
     def command_long(self, command: int, params: Sequence[float] = (), *,
@@ -133,6 +140,18 @@ class Link:
     def wait_heartbeat_where(self, predicate: Callable[[Any], bool], timeout_s: float) -> Any:
         return self.recv("HEARTBEAT", timeout_s, lambda m: m.get_srcComponent()
                          == self.target_component and predicate(m))
+
+    def wait_ready_to_arm(self, timeout_s: float = 10.0) -> bool:
+        """Wait for SYS_STATUS to report the pre-arm check healthy (ArduPilot's
+        MAV_SYS_STATUS_PREARM_CHECK bit), e.g. while the vehicle waits for its first
+        sensor data. True when healthy; True at once for a vehicle without that bit."""
+        bit = M.MAV_SYS_STATUS_PREARM_CHECK
+
+        def ready(m: Any) -> bool:
+            return not (m.onboard_control_sensors_present & bit) or bool(
+                m.onboard_control_sensors_health & bit)
+
+        return self.recv("SYS_STATUS", timeout_s, ready) is not None
 
     def arm(self, arm: bool = True, force: bool = False, timeout_s: float = 3.0) -> None:
         """Arm (or disarm) and wait for the heartbeat to show it."""
@@ -256,6 +275,20 @@ def connect_from_args(args: argparse.Namespace,
                       ) -> Link:
     return connect(args.connect, args.heartbeat_timeout, source_system=args.source_system,
                    on_statustext=on_statustext)
+
+
+def run_on_vehicle(prog: str, args: argparse.Namespace, action: Callable[[Link], str]) -> int:
+    """The whole life of a simple tool: connect, `action(link)` (returns the line to
+    print), close, with run_tool's error handling."""
+    def body() -> int:
+        link = connect_from_args(args)
+        try:
+            print(action(link))
+        finally:
+            link.close()
+        return 0
+
+    return run_tool(prog, body)
 
 
 def run_tool(prog: str, body: Callable[[], int | None]) -> int:

@@ -97,7 +97,8 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     cfg = ControllerConfig(rate_hz=CONTROL_HZ, ideal_actuators=ideal,
                            feedforward=(not ideal) and scn.feedforward_real,
                            f_max_n=model.thrust_max_n, f_min_n=model.thrust_min_n,
-                           current_estimate_mps=(cvx, cvy))
+                           current_estimate_mps=(cvx, cvy),
+                           disturbance_observer=(not ideal) and scn.disturbance_observer_real)
     gains = scn.gains_thesis if ideal else scn.gains_real
     ctrl = TrackingController(scn.trajectory, gains, model, cfg)
     monitor = EscMonitor()

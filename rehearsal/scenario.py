@@ -63,6 +63,7 @@ class Scenario:
     gains_thesis: Gains
     gains_real: Gains
     feedforward_real: bool
+    disturbance_observer_real: bool = False
     thesis: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -129,7 +130,7 @@ class _Reader:
 
 
 def _gains(r: _Reader) -> Gains:
-    r.reject_unknown(("x", "y", "psi", "feedforward"))
+    r.reject_unknown(("x", "y", "psi", "feedforward", "disturbance_observer"))
     axes = []
     for dof in ("x", "y", "psi"):
         kp, ki, kd = r.numbers(dof, 3)
@@ -215,4 +216,5 @@ def load_scenario(path: str | Path) -> Scenario:
         fail_at_s=vessel.number("fail_at_s", 0.0, 0.0),
         start_on_reference=vessel.boolean("start_on_reference", True),
         design=design, gains_thesis=gains_thesis, gains_real=gains_real,
-        feedforward_real=real.boolean("feedforward", True), thesis=thesis)
+        feedforward_real=real.boolean("feedforward", True),
+        disturbance_observer_real=real.boolean("disturbance_observer", False), thesis=thesis)

@@ -13,7 +13,11 @@ module only turns it into what sensors report, at the MAVLink edge (NED / FRD, v
 - Barometer: ISA static pressure at home altitude + heave [hPa].
 - GPS: latitude/longitude/altitude of G from local ENU about home (pymap3d-fitted map in
   `sitl.frames`), NED velocity; 5 Hz is the rate of common u-blox receivers (M8N default
-  fix rate 5 Hz with GPS+GLONASS; assumed typical).
+  fix rate 5 Hz with GPS+GLONASS; assumed typical). The position error is a first-order
+  Gauss-Markov process (stationary sigma gps_pos_m / gps_alt_m, correlation time
+  gps_tau_s; 0 = white) that starts at 0: GNSS errors wander slowly rather than jump
+  every fix, and the first fix, which the autopilot takes as HOME, is then exactly the
+  sitl's home, so the autopilot's and the simulator's local frames coincide.
 The noise stream is seeded separately from the disturbance, and a sample is drawn only
 when a frame is built, so a lockstep run draws the same numbers every time.
 """
@@ -36,6 +40,7 @@ from sitl.frames import (
     quaternion_of_rotation,
 )
 from sitl.kernel import derivative
+from sitl.params import P_G
 from sitl.simulator import Simulator
 
 #: GPS fix rate [Hz]: typical of u-blox M8-class receivers (assumed).
@@ -68,7 +73,8 @@ class SensorNoise:
     baro_hpa: float = 0.01
     gps_pos_m: float = 0.5  # horizontal, per axis
     gps_alt_m: float = 1.0
-    gps_vel_mps: float = 0.05  # per axis
+    gps_vel_mps: float = 0.05  # per axis, white
+    gps_tau_s: float = 60.0  # position error correlation time (0: white)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -128,9 +134,11 @@ def sample_truth(sim: Simulator, t_usec: int, boat: int = 0) -> Truth:
     v_b, w_b = x[6:9], x[9:12]
     dx = np.zeros(x.shape[0])
     derivative(x, sim.U[boat], sim.P[boat], dx)
-    a_b = dx[6:9] + np.cross(w_b, v_b)
-    g = sim.vessel.g_mps2
-    f_b = a_b + g * r_nb[2]  # a - g_B, g_B = R^T (0, 0, -g)
+    u, v, w, p, q, r = x[6:12].tolist()
+    # a_G in body axes = nu_dot + omega x v (Fossen's S(omega) v, written out: np.cross
+    # costs more than the whole physics step)
+    a_b = dx[6:9] + np.array([q * w - r * v, r * u - p * w, p * v - q * u])
+    f_b = a_b + sim.P[boat, P_G] * r_nb[2]  # a - g_B, g_B = R^T (0, 0, -g)
     return Truth(
         t_usec=int(t_usec),
         pos_ned_m=enu_to_ned(x[0:3]),
@@ -182,6 +190,8 @@ class SensorSuite:
         self._mag_ned = np.asarray(mag_field_ned_gauss, dtype=float)
         self.temperature_degc = float(temperature_degc)
         self._geo = geodetic_quadratic_map(self.home.as_tuple())
+        self._gps_err_ned = np.zeros(3)  # Gauss-Markov state [m], 0 at the first fix
+        self._gps_t_usec: int | None = None
 
     def _gauss(self, sigma: float, n: int) -> np.ndarray:
         return self._rng.normal(0.0, sigma, n) if sigma > 0.0 else np.zeros(n)
@@ -205,7 +215,13 @@ class SensorSuite:
 
     def gps(self, truth: Truth) -> GpsSample:
         nz = self.noise
-        dpos = self._gauss(1.0, 3) * (nz.gps_pos_m, nz.gps_pos_m, nz.gps_alt_m)
-        lat, lon, alt = self.geodetic(truth.pos_ned_m + dpos)
+        sigma = np.array([nz.gps_pos_m, nz.gps_pos_m, nz.gps_alt_m])
+        if self._gps_t_usec is not None:
+            dt = (truth.t_usec - self._gps_t_usec) * 1e-6
+            a = math.exp(-dt / nz.gps_tau_s) if nz.gps_tau_s > 0.0 else 0.0
+            self._gps_err_ned = a * self._gps_err_ned + math.sqrt(1.0 - a * a) * sigma * \
+                self._gauss(1.0, 3)
+        self._gps_t_usec = truth.t_usec
+        lat, lon, alt = self.geodetic(truth.pos_ned_m + self._gps_err_ned)
         return GpsSample(lat, lon, alt, truth.vel_ned_mps + self._gauss(nz.gps_vel_mps, 3),
                          eph_m=max(nz.gps_pos_m, 0.01), epv_m=max(nz.gps_alt_m, 0.01))

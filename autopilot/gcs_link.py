@@ -1,0 +1,313 @@
+"""Ground-station side transport and the telemetry stream scheduler.
+
+Endpoints (system.md "GCS-facing vehicle"): UDP out to 127.0.0.1:14550 (where
+QGroundControl and MAVProxy listen), extra `--out udp:HOST:PORT` endpoints, and a TCP
+server (127.0.0.1:5760 by default) accepting any number of clients. Every datagram /
+TCP client has its own parser; a reply goes back to the endpoint the request came
+from, streams and events go to all. Nothing here blocks: sockets are non-blocking,
+a TCP client that stops reading gets its backlog capped (telemetry is droppable).
+Malformed packets (bad CRC, junk bytes) are dropped and counted (`bad_packets`, which
+SYS_STATUS reports as errors_comm).
+
+The stream scheduler runs on the WALL clock: a lockstep run at 100x real time must not
+flood a ground station 100-fold (system.md). Rates are set by SET_MESSAGE_INTERVAL
+(per message) or REQUEST_DATA_STREAM (ArduPilot's stream groups).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+from dataclasses import dataclass, field
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+M = mavlink
+_RECV_BYTES = 65535
+TCP_BACKLOG_CAP_BYTES = 1 << 20
+
+# Default stream rates [Hz] (system.md "Streams by default"; rates assumed, ArduPilot-like).
+DEFAULT_RATES_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 4.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 4.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 4.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0,
+    M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 2.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+}
+# REQUEST_DATA_STREAM groups (ArduPilot GCS_MAVLink stream membership, reduced to the
+# messages this vehicle has).
+DATA_STREAMS: dict[int, tuple[int, ...]] = {
+    M.MAV_DATA_STREAM_RAW_SENSORS: (M.MAVLINK_MSG_ID_GPS_RAW_INT,),
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
+        M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT, M.MAVLINK_MSG_ID_GPS_RAW_INT),
+    M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
+    M.MAV_DATA_STREAM_POSITION: (
+        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+    M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
+    M.MAV_DATA_STREAM_EXTRA3: (
+        M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        M.MAVLINK_MSG_ID_HOME_POSITION),
+}
+
+
+class StreamScheduler:
+    """Per-message intervals on the wall clock; `due(now)` lists the ids to send."""
+
+    def __init__(self, defaults_hz: dict[int, float] | None = None):
+        self.defaults_hz = dict(DEFAULT_RATES_HZ if defaults_hz is None else defaults_hz)
+        self._period_s: dict[int, float] = {
+            k: 1.0 / v for k, v in self.defaults_hz.items() if v > 0}
+        self._next_s: dict[int, float] = {}
+
+    @property
+    def available(self) -> frozenset[int]:
+        return frozenset(self.defaults_hz)
+
+    def rate_hz(self, msg_id: int) -> float:
+        p = self._period_s.get(msg_id)
+        return 0.0 if p is None else 1.0 / p
+
+    def interval_us(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL semantics: -1 disabled, else the interval in us."""
+        p = self._period_s.get(msg_id)
+        return -1 if p is None else round(p * 1e6)
+
+    def set_interval(self, msg_id: int, interval_us: float) -> bool:
+        """SET_MESSAGE_INTERVAL: -1 disables, 0 restores the default; False if unknown."""
+        if msg_id not in self.defaults_hz:
+            return False
+        if interval_us < 0:
+            self._period_s.pop(msg_id, None)
+        elif interval_us == 0:
+            rate = self.defaults_hz[msg_id]
+            if rate > 0:
+                self._period_s[msg_id] = 1.0 / rate
+            else:
+                self._period_s.pop(msg_id, None)
+        else:
+            self._period_s[msg_id] = interval_us * 1e-6
+        self._next_s.pop(msg_id, None)
+        return True
+
+    def set_data_stream(self, stream_id: int, rate_hz: float, start: bool) -> bool:
+        """REQUEST_DATA_STREAM: a group (or MAV_DATA_STREAM_ALL) to a rate, or stopped."""
+        if stream_id == M.MAV_DATA_STREAM_ALL:
+            ids = {i for group in DATA_STREAMS.values() for i in group}
+        elif stream_id in DATA_STREAMS:
+            ids = set(DATA_STREAMS[stream_id])
+        else:
+            return False
+        for msg_id in ids:
+            self.set_interval(msg_id, 1e6 / rate_hz if start and rate_hz > 0 else -1)
+        return True
+
+    def due(self, now_s: float) -> list[int]:
+        out = []
+        for msg_id, period in self._period_s.items():
+            nxt = self._next_s.get(msg_id)
+            if nxt is None or now_s >= nxt:
+                out.append(msg_id)
+                # Keep the phase, but never try to catch up a backlog (a stalled loop).
+                base = now_s if nxt is None or now_s - nxt > period else nxt
+                self._next_s[msg_id] = base + period
+        return out
+
+
+@dataclass(eq=False)
+class Endpoint:
+    """Where a message came from / a reply goes: a UDP peer or a TCP client."""
+
+    kind: str  # "udp" or "tcp"
+    sock: socket.socket
+    addr: tuple[str, int]
+    parser: mavlink.MAVLink = field(repr=False)
+    outbuf: bytearray = field(default_factory=bytearray, repr=False)
+    closed: bool = False
+
+
+def _parser() -> mavlink.MAVLink:
+    p = mavlink.MAVLink(None)
+    p.robust_parsing = True
+    return p
+
+
+def parse_endpoint(text: str) -> tuple[str, int]:
+    """'udp:HOST:PORT' (or 'HOST:PORT') -> (host, port); ValueError names the text."""
+    body = text.removeprefix("udp:")
+    host, sep, port = body.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"--out {text!r}: expected udp:HOST:PORT")
+    return host, int(port)
+
+
+class GcsLink:
+    """All GCS endpoints; `receive()` yields (message, endpoint), `send`/`broadcast`."""
+
+    def __init__(self, udp_outs: list[tuple[str, int]], tcp_port: int | None,
+                 sysid: int = 1, compid: int = 1, tcp_host: str = "127.0.0.1"):
+        self.packer = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.bad_packets = 0
+        self._udp: list[Endpoint] = []
+        self._udp_peers: dict[tuple[int, tuple[str, int]], Endpoint] = {}
+        for host, port in udp_outs:
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("0.0.0.0" if host not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
+            s.setblocking(False)
+            ep = Endpoint("udp", s, (socket.gethostbyname(host), port), _parser())
+            self._udp.append(ep)
+            self._udp_peers[(s.fileno(), ep.addr)] = ep
+        self._server: socket.socket | None = None
+        self._tcp: list[Endpoint] = []
+        if tcp_port is not None:
+            srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                srv.bind((tcp_host, tcp_port))
+            except OSError as exc:
+                srv.close()
+                raise OSError(f"TCP server {tcp_host}:{tcp_port}: {exc.strerror}") from exc
+            srv.listen(8)
+            srv.setblocking(False)
+            self._server = srv
+
+    @property
+    def tcp_port(self) -> int | None:
+        return None if self._server is None else self._server.getsockname()[1]
+
+    @property
+    def tcp_clients(self) -> int:
+        return len(self._tcp)
+
+    def read_sockets(self) -> list[socket.socket]:
+        socks = [ep.sock for ep in self._udp] + [ep.sock for ep in self._tcp]
+        return socks + ([self._server] if self._server is not None else [])
+
+    def write_sockets(self) -> list[socket.socket]:
+        return [ep.sock for ep in self._tcp if ep.outbuf]
+
+    # --- receive --------------------------------------------------------------------
+    def receive(self, readable: list) -> list[tuple[object, Endpoint]]:
+        out: list[tuple[object, Endpoint]] = []
+        ready = set(readable)
+        if self._server is not None and self._server in ready:
+            self._accept()
+        for ep in self._udp:
+            if ep.sock in ready:
+                self._read_udp(ep, out)
+        for ep in list(self._tcp):
+            if ep.sock in ready:
+                self._read_tcp(ep, out)
+        return out
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                conn, addr = self._server.accept()  # type: ignore[union-attr]
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            conn.setblocking(False)
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._tcp.append(Endpoint("tcp", conn, addr, _parser()))
+
+    def _parse(self, ep: Endpoint, data: bytes, out: list) -> None:
+        try:
+            msgs = ep.parser.parse_buffer(data) or []
+        except mavlink.MAVError:
+            self.bad_packets += 1
+            return
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                self.bad_packets += 1
+            else:
+                out.append((msg, ep))
+
+    def _read_udp(self, base: Endpoint, out: list) -> None:
+        while True:
+            try:
+                data, addr = base.sock.recvfrom(_RECV_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return  # ICMP unreachable from a previous send: nobody listens there
+            key = (base.sock.fileno(), addr)
+            ep = self._udp_peers.get(key)
+            if ep is None:
+                ep = Endpoint("udp", base.sock, addr, _parser())
+                self._udp_peers[key] = ep
+            self._parse(ep, data, out)
+
+    def _read_tcp(self, ep: Endpoint, out: list) -> None:
+        try:
+            data = ep.sock.recv(_RECV_BYTES)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._drop(ep)
+            return
+        self._parse(ep, data, out)
+
+    def _drop(self, ep: Endpoint) -> None:
+        ep.closed = True
+        if ep in self._tcp:
+            self._tcp.remove(ep)
+        ep.sock.close()
+
+    # --- send -----------------------------------------------------------------------
+    def _write(self, ep: Endpoint, data: bytes) -> None:
+        if ep.closed:
+            return
+        if ep.kind == "udp":
+            try:
+                ep.sock.sendto(data, ep.addr)
+            except OSError:
+                pass  # nobody listening (yet): datagrams are droppable
+            return
+        if len(ep.outbuf) + len(data) > TCP_BACKLOG_CAP_BYTES:
+            return  # the client stopped reading: drop rather than block or grow
+        ep.outbuf += data
+        self._flush(ep)
+
+    def _flush(self, ep: Endpoint) -> None:
+        try:
+            n = ep.sock.send(ep.outbuf)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self._drop(ep)
+            return
+        del ep.outbuf[:n]
+
+    def flush(self) -> None:
+        for ep in list(self._tcp):
+            if ep.outbuf:
+                self._flush(ep)
+
+    def send(self, ep: Endpoint, msgs: list) -> None:
+        for msg in msgs:
+            self._write(ep, msg.pack(self.packer))
+
+    def broadcast(self, msgs: list) -> None:
+        targets = self._udp + self._tcp
+        for msg in msgs:
+            data = msg.pack(self.packer)
+            for ep in targets:
+                self._write(ep, data)
+
+    def close(self) -> None:
+        for ep in self._udp + self._tcp:
+            ep.sock.close()
+        if self._server is not None:
+            self._server.close()

@@ -1,0 +1,145 @@
+"""roboboat-rehearse: the thesis scenarios through real sitl + autopilot processes over
+MAVLink match the in-process reference (rehearsal.offline.run_offline), run
+deterministically in lockstep, survive a thruster failure, and a killed autopilot
+leaves the simulator's ESCs neutral (issue 4, "Show"). Runs are shortened with
+--duration to keep CI fast; scripts/rehearse_all.py runs the full nine."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from datetime import datetime
+
+import numpy as np
+import pytest
+
+from autopilot.params import load_param_table
+from gcs_scripts.connection import M
+from rehearsal.metrics import without_wall_clock
+from rehearsal.offline import run_offline
+from rehearsal.processes import ProcessGroup
+from rehearsal.rehearse import connect_gcs, load_mission, rehearse, sitl_args, start_stack
+from rehearsal.runlog import RunLog
+from rehearsal.scenario import load_scenario
+from tests.mavlink_vehicle_stub import REPO
+
+THESIS = REPO / "missions" / "thesis"
+SHORT_S = 10.0
+AUTOPILOT_HAS_DOB = "DOB_ENABLE" in {s.name for s in load_param_table()}
+needs_dob = pytest.mark.xfail(
+    not AUTOPILOT_HAS_DOB, strict=True,
+    reason="the scenarios enable the disturbance observer; the autopilot has no "
+           "DOB_ENABLE parameter yet, so its loop differs from the offline reference")
+
+
+def within(rehearsed: float, offline: float, rel: float, floor: float) -> bool:
+    return abs(rehearsed - offline) <= max(rel * abs(offline), floor)
+
+
+def assert_matches_offline(m: dict, ref: dict) -> None:
+    """Issue 4: mean and max e_xy within 5 % or 5 mm; mean |e_psi| within 5 % or 0.05 deg."""
+    for key in ("mean", "max"):
+        assert within(m["e_xy_m"][key], ref["e_xy_m"][key], 0.05, 0.005), (
+            f"e_xy {key}: rehearsal {m['e_xy_m'][key]:.4f} m vs offline "
+            f"{ref['e_xy_m'][key]:.4f} m")
+    assert within(m["e_psi_deg"]["mean"], ref["e_psi_deg"]["mean"], 0.05, 0.05), (
+        f"mean |e_psi|: rehearsal {m['e_psi_deg']['mean']:.3f} deg vs offline "
+        f"{ref['e_psi_deg']['mean']:.3f} deg")
+    assert m["samples"] == ref["samples"]
+
+
+@needs_dob
+@pytest.mark.parametrize("sim", ["sim2", "sim7", "sim8"])
+def test_shortened_thesis_scenario_matches_offline(sim, tmp_path):
+    path = THESIS / f"{sim}.toml"
+    res = rehearse(path, tmp_path / sim, duration_s=SHORT_S, figures=False)
+    ref = run_offline(load_scenario(path), duration_s=SHORT_S).metrics
+    assert_matches_offline(res.metrics, ref)
+
+
+def test_mavlink_path_matches_offline_with_the_same_loop(tmp_path):
+    """sim 7 (start 0.27 m off the circle) with the disturbance observer off on both
+    sides: what the autopilot implements today, so the link itself is what is tested."""
+    text = (THESIS / "sim7.toml").read_text().replace(
+        'track = "../tracks/', f'track = "{REPO}/missions/tracks/').replace(
+        "disturbance_observer = true", "disturbance_observer = false")
+    scenario = tmp_path / "sim7_nodob.toml"
+    scenario.write_text(text)
+    res = rehearse(scenario, tmp_path / "out", duration_s=SHORT_S, figures=False)
+    ref = run_offline(load_scenario(scenario), duration_s=SHORT_S).metrics
+    assert_matches_offline(res.metrics, ref)
+    assert res.metrics["e_xy_m"]["mean"] == pytest.approx(ref["e_xy_m"]["mean"], abs=1e-4)
+    for name in ("metrics.json", "log.csv", "events.json", "report.md"):
+        assert (tmp_path / "out" / name).is_file()
+    assert res.exit_codes == {"roboboat-sitl": 0, "roboboat-autopilot": 0}
+
+
+def test_two_lockstep_runs_with_one_seed_are_identical(tmp_path):
+    a = rehearse(THESIS / "sim3.toml", tmp_path / "a", duration_s=5.0, seed=11, figures=False)
+    b = rehearse(THESIS / "sim3.toml", tmp_path / "b", duration_s=5.0, seed=11, figures=False)
+    assert without_wall_clock(a.metrics) == without_wall_clock(b.metrics)
+    la, lb = RunLog.load_csv(str(tmp_path / "a" / "log.csv")), RunLog.load_csv(
+        str(tmp_path / "b" / "log.csv"))
+    assert la.n == lb.n == 500
+    np.testing.assert_array_equal(la.data[:la.n], lb.data[:lb.n])
+
+
+def test_sim5_thruster_1_dies_and_the_autopilot_finds_out_from_esc_telemetry(tmp_path):
+    res = rehearse(THESIS / "sim5.toml", tmp_path / "sim5", duration_s=20.0, figures=False)
+    m = res.metrics
+    assert m["failed_thrusters_detected"] == [1]
+    t_fail = [t for t, text in res.statustext if text.startswith("thruster 1 failed")]
+    assert t_fail and t_fail[0] <= 1.0, "declared failed within 1 s of sim time"
+    assert np.max(np.abs(res.log.col("f1_n"))) < 0.01, "the dead thruster gives no thrust"
+    assert m["e_xy_m"]["max"] < 0.15, "three thrusters keep the boat on the ellipse"
+    if AUTOPILOT_HAS_DOB:
+        ref = run_offline(load_scenario(THESIS / "sim5.toml"), duration_s=20.0).metrics
+        assert_matches_offline(m, ref)
+
+
+def _log_time(line: str) -> float:
+    return datetime.strptime(line[:23], "%Y-%m-%d %H:%M:%S,%f").timestamp()
+
+
+def test_killed_autopilot_leaves_the_sitl_esc_neutral(tmp_path):
+    """peer timeout 1.0 s wall; then PWM neutral at once and the sitl free-runs."""
+    mission = load_mission(THESIS / "sim1.toml")
+    with ProcessGroup() as group:
+        stack = start_stack(group, tmp_path, sitl_args(mission, 1, None), realtime=False,
+                            speed=1.0)
+        link = connect_gcs(stack)
+        from gcs_scripts.track_files import track_text_for
+
+        link.ftp_put(track_text_for(mission.path).encode(), "/tracks/active.toml")
+        link.set_mode("AUTO")
+        assert link.wait_ready_to_arm(20)
+        link.arm(True)
+        assert link.recv("LOCAL_POSITION_NED", 20, lambda m: m.time_boot_ms > 3000)
+        link.close()
+        os.kill(stack.autopilot.pid, signal.SIGKILL)
+        t_kill = time.time()
+        stack.autopilot.wait(5)
+        sitl_log = tmp_path / "sitl" / "sitl.log"
+        gone = None
+        deadline = time.monotonic() + 5
+        while gone is None and time.monotonic() < deadline:
+            gone = next((ln for ln in sitl_log.read_text().splitlines()
+                         if "STATUS peer gone" in ln), None)
+            time.sleep(0.02)
+        assert gone is not None, "the sitl never noticed the autopilot was gone"
+        noticed_s = _log_time(gone) - t_kill
+        assert noticed_s <= 1.0 + 0.3, f"noticed {noticed_s:.2f} s after the kill"
+        time.sleep(1.0)  # free-running in real time meanwhile
+        assert stack.sitl.running()
+        stack.sitl.stop()
+    events = json.loads((tmp_path / "sitl" / "events.json").read_text())
+    t_gone = next(e["t_s"] for e in events if e["kind"] == "peer_gone")
+    truth = np.loadtxt(tmp_path / "sitl" / "truth.csv", delimiter=",", skiprows=1)
+    t, pwm = truth[:, 0], truth[:, 15:19]
+    assert np.any(np.abs(pwm[t < t_gone] - 1500) > 5), "it was driving before the kill"
+    after = t >= t_gone + 0.5
+    assert after.sum() >= 40, "free-running: sim time goes on in real time"
+    assert np.all(pwm[after] == 1500.0), "ESC PWM neutral within 0.5 s of noticing"
+    assert M.MAV_TYPE_SURFACE_BOAT == 11
