@@ -34,7 +34,10 @@ class DisturbanceObserver:
     current_vx_mps: float = 0.0
     current_vy_mps: float = 0.0
     limit_n: float = 60.0  # never cancel more than this (a bad estimate must not run away)
-    limit_nm: float = 10.0
+    # Yaw is left to the PID by default: psi_dot carries the hull's roll/pitch ringing
+    # (about 2 Hz, undamped in the thesis profile), and differencing it made the yaw
+    # estimate swing +-10 N*m and steal the thrust envelope in hard turns (sim 3).
+    limit_nm: float = 0.0
     _prev: VehicleState | None = None
     _f_applied_b: np.ndarray = field(default_factory=lambda: np.zeros(3))  # mean, last step
     _f_end_b: np.ndarray = field(default_factory=lambda: np.zeros(3))  # at the step's end

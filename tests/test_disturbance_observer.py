@@ -16,7 +16,7 @@ MODEL = load_vehicle_model()
 
 def _run(f_dist: np.ndarray, tau_cmd_b: np.ndarray, seconds: float = 3.0):
     """Planar point mass with the model's drag, thrust behind the model's 0.1 s lag."""
-    dob = DisturbanceObserver(MODEL, filter_time_s=0.1)
+    dob = DisturbanceObserver(MODEL, filter_time_s=0.1, limit_nm=10.0)
     dt, sub = 0.01, 20
     v = np.zeros(2)
     psi, r = 0.3, 0.0
