@@ -15,6 +15,7 @@ its end value (scenarios: "beyond the track's end, hold the end point").
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from typing import Protocol
@@ -78,8 +79,12 @@ class HeadingLaw(Protocol):
     def evaluate(self, t_s: float, path: Path) -> HeadingSample: ...
 
 
+@functools.lru_cache(maxsize=64)
 def held_path_sample(path: Path, t_s: float) -> PathSample:
-    """Path sample at t, holding the start before 0 and the end after the duration."""
+    """Path sample at t, holding the start before 0 and the end after the duration.
+
+    Memoised: one control step asks for the same few instants (t, t + tLAT) from the
+    guidance, the reference and the heading law; paths are immutable and hashable."""
     if t_s <= 0.0:
         sample = path.evaluate(0.0)
         return sample if t_s == 0.0 else sample.at_rest()

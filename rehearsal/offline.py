@@ -31,7 +31,7 @@ from autopilot.messages import VehicleState
 from autopilot.thrust_curve import max_thrust_n, min_thrust_n
 from autopilot.vehicle_model import load_vehicle_model
 from rehearsal.metrics import compute_metrics
-from rehearsal.report import row_table, write_figures
+from rehearsal.report import row_table, summary_line, write_figures
 from rehearsal.runlog import IDX, RunLog
 from rehearsal.scenario import Scenario, ScenarioError, load_scenario
 from sitl.frames import body_velocity_for, planar_truth
@@ -216,11 +216,8 @@ def main(argv: list[str] | None = None) -> int:
                       duration_s=args.duration, progress=sys.stderr.isatty())
     out = Path(args.out)
     write_outputs(res, out, figures=not args.no_figures)
-    m = res.metrics
-    print(f"{scn.name}: mean e_xy {m['e_xy_m']['mean']:.3f} m, max {m['e_xy_m']['max']:.3f} m, "
-          f"mean |e_psi| {m['e_psi_deg']['mean']:.2f} deg, "
-          f"{m['realtime_factor']:.0f}x real time -> {out}")
-    return 0 if not math.isnan(m["e_xy_m"]["mean"]) else 1
+    print(summary_line(scn.name, res.metrics, out))
+    return 0 if not math.isnan(res.metrics["e_xy_m"]["mean"]) else 1
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ from gcs_scripts.track_files import ACTIVE_TRACK_PATH, track_text_for
 from rehearsal.metrics import compute_metrics
 from rehearsal.offline import RunResult, feasibility_of, initial_pose, write_outputs
 from rehearsal.processes import ManagedProcess, ProcessGroup, free_port
-from rehearsal.report import row_table, write_figures
+from rehearsal.report import row_table, summary_line, write_figures
 from rehearsal.runlog import IDX, RunLog
 from rehearsal.scenario import Scenario, ScenarioError, load_scenario
 
@@ -460,11 +460,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("roboboat-rehearse: interrupted; processes stopped", file=sys.stderr)
         return 130
-    m = res.metrics
-    print(f"{res.mission.name}: mean e_xy {m['e_xy_m']['mean']:.3f} m, max "
-          f"{m['e_xy_m']['max']:.3f} m, mean |e_psi| {m['e_psi_deg']['mean']:.2f} deg, "
-          f"{m['realtime_factor']:.1f}x real time -> {args.out}")
-    return 0 if not math.isnan(m["e_xy_m"]["mean"]) else 1
+    print(summary_line(res.mission.name, res.metrics, args.out))
+    return 0 if not math.isnan(res.metrics["e_xy_m"]["mean"]) else 1
 
 
 if __name__ == "__main__":

@@ -113,3 +113,11 @@ def row_table(name: str, metrics: dict, thesis: dict | None) -> str:
     lines.append(f"| this run ({m['actuators']}) | {e['mean']:.3f} | {e['max']:.3f} "
                  f"| {e['min']:.3f} | {e['rmse']:.3f} | {m['e_psi_deg']['mean']:.2f} |")
     return "\n".join(lines) + "\n"
+
+
+def summary_line(name: str, metrics: dict, out: object) -> str:
+    """The one line a run prints when it ends."""
+    m = metrics
+    return (f"{name}: mean e_xy {m['e_xy_m']['mean']:.3f} m, max {m['e_xy_m']['max']:.3f} m, "
+            f"mean |e_psi| {m['e_psi_deg']['mean']:.2f} deg, "
+            f"{m['realtime_factor']:.1f}x real time -> {out}")

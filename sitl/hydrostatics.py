@@ -63,30 +63,20 @@ def hydro_eval(z: float, phi: float, theta: float, k: np.ndarray,
     outside = 0.0
     if zc != z or pc != phi or tc != theta:
         outside = 1.0
-        # Tangent continuation: central differences at the boundary point.
-        hz = 1e-6
-        hang = 1e-6
-        dz, dp, dt = z - zc, phi - pc, theta - tc
-        if dz != 0.0:
-            b1 = hydro_poly(zc + hz, pc, tc, k)
-            b0 = hydro_poly(zc - hz, pc, tc, k)
-            s = dz / (2.0 * hz)
-            bx += (b1[0] - b0[0]) * s
-            by += (b1[1] - b0[1]) * s
-            bz += (b1[2] - b0[2]) * s
-            a += (b1[3] - b0[3]) * s
-        if dp != 0.0:
-            b1 = hydro_poly(zc, pc + hang, tc, k)
-            b0 = hydro_poly(zc, pc - hang, tc, k)
-            s = dp / (2.0 * hang)
-            bx += (b1[0] - b0[0]) * s
-            by += (b1[1] - b0[1]) * s
-            bz += (b1[2] - b0[2]) * s
-            a += (b1[3] - b0[3]) * s
-        if dt != 0.0:
-            b1 = hydro_poly(zc, pc, tc + hang, k)
-            b0 = hydro_poly(zc, pc, tc - hang, k)
-            s = dt / (2.0 * hang)
+        # Tangent continuation: central differences at the boundary point, per axis
+        # (0: z, 1: phi, 2: theta) that left the box.
+        excess = (z - zc, phi - pc, theta - tc)
+        for axis in range(3):
+            d = excess[axis]
+            if d == 0.0:
+                continue
+            h = 1e-6
+            hz = h if axis == 0 else 0.0
+            hp = h if axis == 1 else 0.0
+            ht = h if axis == 2 else 0.0
+            b1 = hydro_poly(zc + hz, pc + hp, tc + ht, k)
+            b0 = hydro_poly(zc - hz, pc - hp, tc - ht, k)
+            s = d / (2.0 * h)
             bx += (b1[0] - b0[0]) * s
             by += (b1[1] - b0[1]) * s
             bz += (b1[2] - b0[2]) * s

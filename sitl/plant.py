@@ -64,8 +64,7 @@ def _plant_one(x, u, p, dt, nsub, ideal, cmd, thrust, fault_mode, fault_value, d
     return status
 
 
-@njit(cache=True, parallel=True)
-def plant_batch(X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
+def _plant_rows(X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
                 thrust_tab, current_tab, rpm_tab, grid, tau_s, CURRENT, RPM,
                 SUPPLY, cap_ah, r_int, n_cells, soc_grid, ocv_grid, status):
     """Advance N boats; rows of every (N, ...) array belong to one boat."""
@@ -78,3 +77,13 @@ def plant_batch(X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, 
                                 FAULT_MODE[i], FAULT_VALUE[i], DERATE[i], thrust_tab,
                                 current_tab, rpm_tab, grid, tau_s, CURRENT[i], RPM[i],
                                 SUPPLY[i], cap_ah, r_int, n_cells, soc_grid, ocv_grid, work)
+
+
+#: Spread over the cores: for batches (Monte-Carlo). Same arithmetic per boat.
+plant_batch = njit(cache=True, parallel=True)(_plant_rows)
+#: One thread: for one or a few boats, where thread start-up costs more than it saves
+#: (on a loaded 2-core machine a parallel single-boat step took up to 4 ms, serial 70 us).
+plant_serial = njit(cache=True)(_plant_rows)
+
+#: Below this many boats the simulator steps serially.
+PARALLEL_MIN_BOATS = 64

@@ -31,7 +31,7 @@ from sitl.params import (
     U_VWX,
     pack_params,
 )
-from sitl.plant import plant_batch
+from sitl.plant import PARALLEL_MIN_BOATS, plant_batch, plant_serial
 from sitl.thrust_curve import load_t200_table
 from sitl.vessel import Vessel, load_vessel
 
@@ -105,6 +105,7 @@ class Simulator:
         self._tabs = (np.ascontiguousarray(table.thrust_n), np.ascontiguousarray(table.current_a),
                       np.ascontiguousarray(table.rpm), np.array(table.grid_args()))
         v = self.vessel
+        self._tau_s = v.spinup_tau_s
         self.battery = BatteryParams(n_cells=int(v.n_cells), capacity_ah=v.capacity_ah,
                                      internal_resistance_ohm=v.internal_resistance_ohm)
         soc_grid = np.asarray(self.battery.soc_grid, dtype=float)
@@ -179,9 +180,10 @@ class Simulator:
         status |= self.status & (STATUS_CAPSIZED | STATUS_NONFINITE)
         ttab, ctab, rtab, grid = self._tabs
         cap, rint, ncell, socg, ocv = self._bat
-        plant_batch(self.X, self.U, self.P, self.dt_s, n_substeps, self.ideal, self.cmd,
+        step = plant_batch if self.n >= PARALLEL_MIN_BOATS else plant_serial
+        step(self.X, self.U, self.P, self.dt_s, n_substeps, self.ideal, self.cmd,
                     self.thrust_n, self.fault_mode, self.fault_value, self.derate,
-                    ttab, ctab, rtab, grid, self.vessel.spinup_tau_s, self.current_a, self.rpm,
+                    ttab, ctab, rtab, grid, self._tau_s, self.current_a, self.rpm,
                     self.supply, cap, rint, ncell, socg, ocv, status)
         self._steps += n_substeps
         self.t_s = self._steps * self.dt_s

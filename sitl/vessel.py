@@ -86,6 +86,7 @@ SCHEMA: dict[str, Spec] = {
 }
 
 PROFILES = ("thesis", "realistic")
+_SHORT_TO_FULL = {k.split(".", 1)[1]: k for k in SCHEMA}
 
 
 @dataclass(frozen=True)
@@ -103,10 +104,10 @@ class Vessel:
     sources: Mapping[str, str]
 
     def __getattr__(self, short: str) -> float:
-        for full, v in self.values.items():
-            if full.split(".", 1)[1] == short:
-                return v
-        raise AttributeError(short)
+        try:
+            return self.values[_SHORT_TO_FULL[short]]
+        except KeyError:
+            raise AttributeError(short) from None
 
     def __getitem__(self, full: str) -> float:
         return self.values[full]

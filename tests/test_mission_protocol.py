@@ -14,6 +14,7 @@ import os
 import struct
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 
@@ -142,10 +143,44 @@ def assert_downloads_as(conn, rows: list[Row]) -> None:
 
 
 # --- fixtures ----------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def vehicle(tmp_path_factory):
-    with VehicleStub(tmp_path_factory.mktemp("vehicle") / "params.toml", HOME) as v:
-        yield v
+class RealVehicle:
+    """The product itself: roboboat-sitl (lockstep, home = HOME, no GPS noise, so the
+    autopilot's home is HOME exactly) + roboboat-autopilot, reached over TCP."""
+
+    def __init__(self, tmp: Path):
+        from tests.test_autopilot_process import Stack
+
+        home = ",".join(repr(v) for v in HOME)
+        self.stack = Stack(tmp, sitl_args=["--home", home])
+
+    def __enter__(self) -> RealVehicle:
+        self.stack.start()
+        self.stack.wait_prearm_ok()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stack.stop()
+
+    def connect(self, source_system: int = 245, source_component: int = 190):
+        conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{self.stack.tcp_port}",
+                                          source_system=source_system,
+                                          source_component=source_component,
+                                          dialect="ardupilotmega")
+        assert conn.wait_heartbeat(timeout=5) is not None
+        return conn
+
+
+@pytest.fixture(scope="module", params=["stub", "autopilot"])
+def vehicle(request, tmp_path_factory):
+    """Every GCS-facing test runs against the protocol hosted by the test stub and
+    against the real roboboat-autopilot process."""
+    tmp = tmp_path_factory.mktemp(request.param)
+    if request.param == "stub":
+        with VehicleStub(tmp / "params.toml", HOME) as v:
+            yield v
+    else:
+        with RealVehicle(tmp) as v:
+            yield v
 
 
 @pytest.fixture(scope="module")

@@ -92,15 +92,16 @@ def test_same_seed_gives_identical_runs_and_other_seed_differs():
     assert not np.array_equal(a, c)
 
 
-def test_batch_simulator_equals_single_simulators():
+@pytest.mark.parametrize("n", [4, 66])  # serial and multi-threaded (>= 64 boats) paths
+def test_batch_simulator_equals_single_simulators(n):
     env = Environment(Flow(0.2, 45.0), Flow(3.0, 10.0), 15.0)
-    n = 4
-    cmds = np.array([[1500, 1500, 1700, 1700], [1300, 1700, 1300, 1700],
+    base = np.array([[1500, 1500, 1700, 1700], [1300, 1700, 1300, 1700],
                      [1600, 1400, 1400, 1600], [1900, 1900, 1900, 1900]], dtype=float)
+    cmds = np.tile(base, (n // 4 + 1, 1))[:n]
     batch = Simulator(environment=env, n_boats=n, seeds=np.arange(10, 10 + n))
     for _ in range(300):
         batch.step(cmds, 2)
-    for i in range(n):
+    for i in range(4):
         one = Simulator(environment=env, seeds=10 + i)
         for _ in range(300):
             one.step(cmds[i], 2)
