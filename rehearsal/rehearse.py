@@ -29,6 +29,7 @@ import json
 import logging
 import math
 import re
+import shlex
 import signal
 import sys
 import time
@@ -311,10 +312,11 @@ def _fly(link: Link, stack: Stack, mission: Mission, duration_s: float | None,
         upload_items(link, read_mission_file(mission.path))
     else:
         link.ftp_put(track_text_for(mission.path).encode("utf-8"), ACTIVE_TRACK_PATH)
-    link.set_mode("AUTO")
+    # pre-arm first: a waypoint mission needs the home position (first GPS fix) for AUTO
     if not link.wait_ready_to_arm(STARTUP_TIMEOUT_S):
         stack.check_alive()
         raise RehearsalError(f"pre-arm checks still failing after {STARTUP_TIMEOUT_S:g} s")
+    link.set_mode("AUTO")
     link.arm(True)  # armed in AUTO: the plan starts at this frame (sim time 0 in lockstep)
     # With a known duration the sitl stops itself (--duration) and that ends the run.
     return monitor(link, timeout_s, progress=progress,
@@ -325,8 +327,12 @@ def _fly(link: Link, stack: Stack, mission: Mission, duration_s: float | None,
 def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = False,
              speed: float = 1.0, seed: int | None = None, duration_s: float | None = None,
              progress: bool = False, timeout_s: float | None = None,
-             figures: bool = True) -> RehearsalResult:
-    """Run MISSION through both processes and write DIR; see the module docstring."""
+             figures: bool = True, extra_sitl_args: list[str] | None = None) -> RehearsalResult:
+    """Run MISSION through both processes and write DIR; see the module docstring.
+
+    extra_sitl_args are appended to the simulator's command line (they win over what the
+    mission sets), e.g. ["--current", "0.2,45", "--wind", "3,30", "--profile", "realistic"].
+    """
     mission = load_mission(mission_path)
     seed = mission.seed if seed is None else seed
     out = Path(out)
@@ -342,8 +348,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
             speed if realtime else 1.0))
     unsupported: list[str] = []
     with ProcessGroup() as group:
-        stack = start_stack(group, log_dir, sitl_args(mission, seed, sitl_stop_s),
-                            realtime=realtime, speed=speed)
+        argv = sitl_args(mission, seed, sitl_stop_s) + list(extra_sitl_args or [])
+        stack = start_stack(group, log_dir, argv, realtime=realtime, speed=speed)
         link = connect_gcs(stack)
         wall0 = time.perf_counter()
         try:
@@ -442,6 +448,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="stop after this much plan time [s] (shortened runs)")
     ap.add_argument("--timeout", type=float, default=None, help="wall-clock limit [s]")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--sim", default="", metavar="ARGS",
+                    help="extra roboboat-sitl options, quoted, e.g. "
+                         "--sim '--current 0.2,45 --wind 3,30 --disturbance 15'")
     args = ap.parse_args(argv)
     if args.duration is not None and not args.duration > 0:
         ap.error(f"--duration {args.duration}: must be > 0")
@@ -453,7 +462,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         res = rehearse(args.mission, args.out, realtime=args.realtime, speed=args.speed,
                        seed=args.seed, duration_s=args.duration, timeout_s=args.timeout,
-                       progress=sys.stderr.isatty(), figures=not args.no_figures)
+                       progress=sys.stderr.isatty(), figures=not args.no_figures,
+                       extra_sitl_args=shlex.split(args.sim))
     except (ScenarioError, ValueError, GcsError, RehearsalError) as exc:
         print(f"roboboat-rehearse: {exc}", file=sys.stderr)
         return 1

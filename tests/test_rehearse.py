@@ -11,6 +11,7 @@ import os
 import signal
 import time
 from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +144,19 @@ def test_killed_autopilot_leaves_the_sitl_esc_neutral(tmp_path):
     assert after.sum() >= 40, "free-running: sim time goes on in real time"
     assert np.all(pwm[after] == 1500.0), "ESC PWM neutral within 0.5 s of noticing"
     assert M.MAV_TYPE_SURFACE_BOAT == 11
+
+
+@pytest.mark.parametrize("name", ["lake_square.plan", "lake_square.waypoints"])
+def test_ground_station_mission_files_rehearse_to_completion_in_wind_and_current(name, tmp_path):
+    """A QGroundControl .plan and a QGC WPL file from missions/examples fly end to end with
+    current, wind and the 15 N disturbance set on the simulator's command line."""
+    path = Path(__file__).resolve().parents[1] / "missions" / "examples" / name
+    res = rehearse(path, tmp_path / "out", figures=False,
+                   extra_sitl_args=["--current", "0.2,45", "--wind", "3,30",
+                                    "--disturbance", "15", "--profile", "realistic"])
+    assert res.monitor.completed
+    assert res.monitor.reached == [2, 3, 4, 5]  # every navigation item, in order
+    m = res.metrics
+    assert m["e_xy_m"]["max"] < 0.10  # the square is easy: feedforward + observer
+    assert m["sim_time_s"] > 80.0  # 80 m at 0.8 m/s with stops at the corners
+    assert (tmp_path / "out" / "metrics.json").exists()
