@@ -184,6 +184,14 @@ def _solver(cfg: AllocationConfig, failed: tuple[int, ...]) -> _Solver:
 
 
 def _as_tau(tau: np.ndarray | Wrench | Iterable[float]) -> np.ndarray:
+    # Fast paths for the 100 Hz loop (a float array or a Wrench): same result, no
+    # array-wide checks for three numbers.
+    if type(tau) is np.ndarray and tau.shape == (3,) and tau.dtype == np.float64:
+        if all(map(math.isfinite, tau.tolist())):
+            return tau
+    elif isinstance(tau, Wrench):
+        if math.isfinite(tau.X_n) and math.isfinite(tau.Y_n) and math.isfinite(tau.N_nm):
+            return tau.as_array()
     if isinstance(tau, Wrench):
         arr = tau.as_array()
     else:
@@ -225,15 +233,16 @@ def _envelope_fraction_polytope(solver: _Solver, tau: np.ndarray) -> float:
 
 def _forces_in_envelope(solver: _Solver, tau: np.ndarray) -> np.ndarray:
     """Active forces for a tau inside the envelope (min sum f^2 over the null space)."""
-    a = solver.P @ tau
+    a = (solver.P @ tau).tolist()  # a handful of forces: plain floats from here on
+    f_min, f_max = solver.f_min_n, solver.f_max_n
     if solver.has_null_space:
-        lo = solver.f_min_n - a.min()
-        hi = solver.f_max_n - a.max()
+        lo = f_min - min(a)
+        hi = f_max - max(a)
         # lo > hi only by rounding on the boundary: take the midpoint of the sliver.
         lam = min(max(0.0, lo), hi) if lo <= hi else 0.5 * (lo + hi)
-        a = a + lam
+        a = [x + lam for x in a]
     # Guard against rounding on the boundary: the limits are never exceeded.
-    return np.clip(a, solver.f_min_n, solver.f_max_n)
+    return np.array([min(max(x, f_min), f_max) for x in a])
 
 
 def allocate_saturating(
@@ -256,13 +265,16 @@ def allocate_saturating(
     G, h = solver.G, solver.h
     c = G[:, 2] * tau[2]  # constraint load per unit of kept yaw moment
     d = G[:, :2] @ tau[:2]  # constraint load per unit of kept translation
-    if np.all(c + d <= h):
+    if (c + d <= h).all():
         yaw_scale = translation_scale = 1.0
+        tau_cmd = tau  # met exactly (1.0 * tau would be tau, bit for bit)
     else:
         d_tol = _REL_EPS * float(np.max(np.abs(G[:, :2]))) * (abs(tau[0]) + abs(tau[1]))
         yaw_scale, translation_scale = _priority_scales(c, d, h, d_tol)
-    tau_cmd = np.array([translation_scale * tau[0], translation_scale * tau[1], yaw_scale * tau[2]])
-    f = _full_forces(solver, _forces_in_envelope(solver, tau_cmd))
+        tau_cmd = np.array([translation_scale * tau[0], translation_scale * tau[1],
+                            yaw_scale * tau[2]])
+    f_active = _forces_in_envelope(solver, tau_cmd)
+    f = f_active if solver.has_null_space else _full_forces(solver, f_active)
     scale = min(yaw_scale, translation_scale)
     return ThrusterForces(f_n=f, saturated=scale < 1.0, scale=scale, tau_achieved=solver.B @ f)
 

@@ -39,57 +39,64 @@ class DisturbanceObserver:
     # estimate swing +-10 N*m and steal the thrust envelope in hard turns (sim 3).
     limit_nm: float = 0.0
     _prev: VehicleState | None = None
-    _f_applied_b: np.ndarray = field(default_factory=lambda: np.zeros(3))  # mean, last step
-    _f_end_b: np.ndarray = field(default_factory=lambda: np.zeros(3))  # at the step's end
+    _f_applied_b: tuple[float, float, float] = (0.0, 0.0, 0.0)  # mean over the last step
+    _f_end_b: tuple[float, float, float] = (0.0, 0.0, 0.0)  # at the step's end
     d_hat: np.ndarray = field(default_factory=lambda: np.zeros(3))  # inertial X, Y; N
 
     def reset(self) -> None:
         self._prev = None
-        self._f_applied_b = np.zeros(3)
-        self._f_end_b = np.zeros(3)
+        self._f_applied_b = (0.0, 0.0, 0.0)
+        self._f_end_b = (0.0, 0.0, 0.0)
         self.d_hat = np.zeros(3)
 
-    def _drag_inertial(self, s: VehicleState) -> np.ndarray:
+    def _drag_inertial(self, s: VehicleState) -> tuple[float, float, float]:
         m = self.model
         u, v = inertial_to_body(s.vx_mps - self.current_vx_mps, s.vy_mps - self.current_vy_mps,
                                 s.psi_rad)
         fx = -m.surge_drag_nps2pm2 * u * abs(u)
         fy = -m.sway_drag_nps2pm2 * v * abs(v)
         X, Y = body_to_inertial(fx, fy, s.psi_rad)
-        return np.array([X, Y, -m.yaw_drag_nms2prad2 * s.r_radps * abs(s.r_radps)])
+        return X, Y, -m.yaw_drag_nms2prad2 * s.r_radps * abs(s.r_radps)
 
     def update(self, state: VehicleState, dt_s: float) -> Wrench:
         """New sample -> compensation wrench in body axes (to add to the command)."""
         prev = self._prev
+        # Three DOFs in plain floats (the same element-wise operations as arrays).
+        dh0, dh1, dh2 = self.d_hat.tolist()
         if prev is not None and dt_s > 0.0:
             m = self.model
-            acc = np.array([(state.vx_mps - prev.vx_mps) / dt_s,
-                            (state.vy_mps - prev.vy_mps) / dt_s,
-                            (state.r_radps - prev.r_radps) / dt_s])
+            acc = ((state.vx_mps - prev.vx_mps) / dt_s,
+                   (state.vy_mps - prev.vy_mps) / dt_s,
+                   (state.r_radps - prev.r_radps) / dt_s)
             fb = self._f_applied_b
             psi_mid = prev.psi_rad
             X, Y = body_to_inertial(fb[0], fb[1], psi_mid)
-            thrust = np.array([X, Y, fb[2]])
-            inertia = np.array([m.mass_kg, m.mass_kg, m.I33_kgm2])
-            raw = inertia * acc - thrust - self._drag_inertial(prev)
+            drag = self._drag_inertial(prev)
+            raw = (m.mass_kg * acc[0] - X - drag[0],
+                   m.mass_kg * acc[1] - Y - drag[1],
+                   m.I33_kgm2 * acc[2] - fb[2] - drag[2])
             alpha = dt_s / (self.filter_time_s + dt_s)
-            self.d_hat += alpha * (raw - self.d_hat)
-            lim = np.array([self.limit_n, self.limit_n, self.limit_nm])
-            self.d_hat = np.clip(self.d_hat, -lim, lim)
+            lim_n, lim_nm = self.limit_n, self.limit_nm
+            dh0 = min(max(dh0 + alpha * (raw[0] - dh0), -lim_n), lim_n)
+            dh1 = min(max(dh1 + alpha * (raw[1] - dh1), -lim_n), lim_n)
+            dh2 = min(max(dh2 + alpha * (raw[2] - dh2), -lim_nm), lim_nm)
+            self.d_hat = np.array([dh0, dh1, dh2])
         self._prev = state
-        cx, cy = inertial_to_body(-self.d_hat[0], -self.d_hat[1], state.psi_rad)
-        return Wrench(cx, cy, -float(self.d_hat[2]))
+        cx, cy = inertial_to_body(-dh0, -dh1, state.psi_rad)
+        return Wrench(cx, cy, -dh2)
 
     def commanded(self, tau_achieved_b: np.ndarray, dt_s: float) -> None:
         """The wrench the allocator achieved this step, held for dt_s behind the first-order
         spin-up lag: keeps its mean over the step (what the next velocity difference sees)."""
         tau = self.model.spinup_tau_s
-        target = np.asarray(tau_achieved_b, dtype=float)
+        target = np.asarray(tau_achieved_b, dtype=float).tolist()
         start = self._f_end_b
         if tau <= 0.0:
-            self._f_applied_b = target.copy()
-            self._f_end_b = target.copy()
+            self._f_applied_b = tuple(target)
+            self._f_end_b = tuple(target)
             return
         decay = math.exp(-dt_s / tau)
-        self._f_applied_b = target + (start - target) * (tau / dt_s) * (1.0 - decay)
-        self._f_end_b = target + (start - target) * decay
+        gain = tau / dt_s
+        self._f_applied_b = tuple(g + (s - g) * gain * (1.0 - decay)
+                                  for g, s in zip(target, start, strict=True))
+        self._f_end_b = tuple(g + (s - g) * decay for g, s in zip(target, start, strict=True))

@@ -23,7 +23,6 @@ psi_d(t) = atan2(y_d(t + t_LAT) - y(t), x_d(t + t_LAT) - x(t))   (scenarios.md, 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 from autopilot.frames import unwrap_near, wrap_pi
 from autopilot.messages import Reference, VehicleState
@@ -31,6 +30,7 @@ from autopilot.trajectory import (
     HeadingSample,
     Trajectory,
     bearing_kinematics,
+    held_path_sample,
     look_ahead_sample,
 )
 
@@ -77,7 +77,8 @@ def los_sample(
         return HeadingSample(held, 0.0, 0.0)
     if previous_psi_d is None:
         return bearing
-    return replace(bearing, psi_rad=unwrap_near(bearing.psi_rad, previous_psi_d))
+    return HeadingSample(unwrap_near(bearing.psi_rad, previous_psi_d), bearing.r_radps,
+                         bearing.alpha_radps2)
 
 
 def los_heading(
@@ -137,12 +138,12 @@ class LosGuidance:
             hold_distance_m=self.hold_distance_m,
         )
         self.previous_psi_d = heading.psi_rad
-        return replace(
-            self.trajectory.sample(state.t_s),
-            psi_rad=heading.psi_rad,
-            r_radps=heading.r_radps,
-            alpha_radps2=heading.alpha_radps2,
-        )
+        # Trajectory.sample(t) with the heading replaced (its own on-track LOS heading
+        # would be computed only to be discarded).
+        t = state.t_s
+        p = held_path_sample(self.trajectory.path, t)
+        return Reference(t, p.x_m, p.y_m, heading.psi_rad, p.vx_mps, p.vy_mps,
+                         heading.r_radps, p.ax_mps2, p.ay_mps2, heading.alpha_radps2)
 
 
 class TrajectoryGuidance:

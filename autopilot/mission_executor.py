@@ -180,12 +180,18 @@ class _Builder:
 
 def mission_plan(items: Sequence[MissionItem], home: tuple[float, float, float],
                  start_m: tuple[float, float], start_psi_rad: float,
-                 settings: MissionSettings, start_seq: int = 1) -> Plan:
+                 settings: MissionSettings, start_seq: int = 1,
+                 origin: tuple[float, float, float] | None = None) -> Plan:
     """Turn stored mission items (item 0 = home) into a plan starting at the vessel.
+
+    Waypoints are converted into the local frame whose geodetic origin is `origin` (the
+    frame the state is expressed in; home when None); RTL goes to home in that frame.
 
     Raises PlanError when the mission has no navigation item or its waypoints cannot
     form a trajectory (the message names the item).
     """
+    origin = home if origin is None else origin
+    home_x, home_y, _ = geodetic_to_local_enu(home[0], home[1], origin[2], origin)
     b = _Builder(start_m, start_psi_rad, settings)
     completes = True
     for item in _walk(items, start_seq):
@@ -194,7 +200,7 @@ def mission_plan(items: Sequence[MissionItem], home: tuple[float, float, float],
             if c != M.MAV_CMD_NAV_WAYPOINT and item.x == 0 and item.y == 0:
                 x, y = b.wps[-1][0], b.wps[-1][1]
             else:
-                x, y, _ = geodetic_to_local_enu(item.lat_deg, item.lon_deg, home[2], home)
+                x, y, _ = geodetic_to_local_enu(item.lat_deg, item.lon_deg, origin[2], origin)
             yaw = None
             if c == M.MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param4):
                 yaw = ned_heading_to_enu_yaw(math.radians(item.param4))
@@ -208,7 +214,7 @@ def mission_plan(items: Sequence[MissionItem], home: tuple[float, float, float],
                 completes = False
                 break
         elif c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            b.add_point(item.seq, 0.0, 0.0, None, 0.0, settings.default_radius_m, False)
+            b.add_point(item.seq, home_x, home_y, None, 0.0, settings.default_radius_m, False)
         elif c == M.MAV_CMD_NAV_DELAY:
             b.add_hold(item.seq, max(item.param1, 0.0))
         elif c == M.MAV_CMD_DO_CHANGE_SPEED:

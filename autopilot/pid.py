@@ -97,15 +97,23 @@ def _as_array(tau: Wrench | np.ndarray) -> np.ndarray:
 
 
 class DecentralisedPid:
-    """Three independent PIDs on inertial x, y and psi; output in body axes."""
+    """Three independent PIDs on inertial x, y and psi; output in body axes.
+
+    The 100 Hz loop works on plain floats (three DOFs do not pay for numpy's per-call
+    overhead); the element-wise arithmetic is the same IEEE operations in the same
+    order, so the results are those of the array formulation in the module docstring.
+    """
 
     def __init__(self, gains: Gains, config: PidConfig | None = None) -> None:
         self._gains = gains
         self.config = config if config is not None else PidConfig()
-        self._integral = np.zeros(3)  # N, N, N*m
-        self._unmet = np.zeros(3)  # inertial demanded - achieved from the last allocation
+        self._integral = [0.0, 0.0, 0.0]  # N, N, N*m
+        self._unmet = [0.0, 0.0, 0.0]  # inertial demanded - achieved from the last allocation
         self._psi_last = 0.0
-        self.last_terms: PidTerms | None = None
+        self._terms: tuple | None = None  # (e, e_dot, p, i, d, tau) of the last update
+        # Per-(gains, config) constants, rebuilt when either object is replaced.
+        self._consts_for: tuple[object, object] | None = None
+        self._consts: tuple = ()
 
     # -- gains (run-time settable) ----------------------------------------------------
     @property
@@ -129,15 +137,38 @@ class DecentralisedPid:
     @property
     def integral(self) -> np.ndarray:
         """Stored integral action Ki*int(e) per DOF, N, N, N*m (a copy)."""
-        return self._integral.copy()
+        return np.array(self._integral)
+
+    @property
+    def last_terms(self) -> PidTerms | None:
+        """What the last update computed (None before the first update or after reset)."""
+        if self._terms is None:
+            return None
+        return PidTerms(*(np.array(v) for v in self._terms))
 
     def reset(self) -> None:
         """Forget the integral and any saturation report (new mission, mode change)."""
-        self._integral[:] = 0.0
-        self._unmet[:] = 0.0
-        self.last_terms = None
+        self._integral = [0.0, 0.0, 0.0]
+        self._unmet = [0.0, 0.0, 0.0]
+        self._terms = None
 
     # -- loop -------------------------------------------------------------------------
+    def _constants(self) -> tuple:
+        """(kp, ki, kd, tracking time, integrator limit, saturation tol), per DOF."""
+        key = (self._gains, self.config)
+        if self._consts_for is None or key[0] is not self._consts_for[0] \
+                or key[1] is not self._consts_for[1]:
+            g = self._gains
+            kp = (g.x.kp, g.y.kp, g.psi.kp)
+            ki = (g.x.ki, g.y.ki, g.psi.ki)
+            kd = (g.x.kd, g.y.kd, g.psi.kd)
+            cfg = self.config
+            self._consts = (kp, ki, kd, tuple(self._tracking_time_s().tolist()),
+                            tuple(float(v) for v in cfg.integrator_limit),
+                            tuple(float(v) for v in cfg.saturation_tol))
+            self._consts_for = key
+        return self._consts
+
     def _tracking_time_s(self) -> np.ndarray:
         if self.config.tracking_time_s is not None:
             return np.full(3, self.config.tracking_time_s)
@@ -147,45 +178,49 @@ class DecentralisedPid:
         # Without Ki or Kd fall back to one control period (fast unwinding).
         return np.where(np.isfinite(tt) & (tt > 0.0), tt, 1.0 / self.config.rate_hz)
 
-    def _integrate(self, e: np.ndarray, dt: float) -> None:
-        increment = self._gains.ki * e * dt
+    def _integrate(self, e: tuple[float, float, float], dt: float) -> None:
+        _, ki, _, tt, lim, _ = self._constants()
         mode = self.config.anti_windup
-        if mode is not AntiWindup.NONE:
+        conditional = mode is not AntiWindup.NONE
+        back_calculation = mode is AntiWindup.BACK_CALCULATION
+        out = []
+        for k in range(3):
+            increment = ki[k] * e[k] * dt
+            unmet = self._unmet[k]
             # Conditional integration: do not grow the integral toward a cut demand.
-            cut = (self._unmet != 0.0) & (np.sign(increment) == np.sign(self._unmet))
-            increment = np.where(cut, 0.0, increment)
-        integral = self._integral + increment
-        if mode is AntiWindup.BACK_CALCULATION:
-            unwind = -self._unmet * dt / self._tracking_time_s()
-            unwound = integral + unwind
-            # Only unwind: never push the integral through zero.
-            opposing = unwind * integral < 0.0
-            crossed = unwound * integral < 0.0
-            integral = np.where(opposing, np.where(crossed, 0.0, unwound), integral)
-        lim = np.asarray(self.config.integrator_limit)
-        self._integral = np.clip(integral, -lim, lim)
+            if conditional and unmet != 0.0 and _sign(increment) == _sign(unmet):
+                increment = 0.0
+            integral = self._integral[k] + increment
+            if back_calculation:
+                unwind = -unmet * dt / tt[k]
+                unwound = integral + unwind
+                # Only unwind: never push the integral through zero.
+                if unwind * integral < 0.0:
+                    integral = 0.0 if unwound * integral < 0.0 else unwound
+            out.append(min(max(integral, -lim[k]), lim[k]))
+        self._integral = out
 
     def update(self, ref: Reference, state: VehicleState, dt: float | None = None) -> Wrench:
         """One control step: reference + state -> body wrench [X, Y, N]."""
         dt = 1.0 / self.config.rate_hz if dt is None else dt
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"PID update: dt must be positive, got {dt!r}")
-        e = np.array(
-            [ref.x_m - state.x_m, ref.y_m - state.y_m, wrap_pi(ref.psi_rad - state.psi_rad)]
-        )
-        eta_dot = np.array([state.vx_mps, state.vy_mps, state.r_radps])
-        if ref.is_step:
-            e_dot = -eta_dot  # a step has no derivative: derivative on measurement
+        e = (ref.x_m - state.x_m, ref.y_m - state.y_m, wrap_pi(ref.psi_rad - state.psi_rad))
+        if ref.is_step:  # a step has no derivative: derivative on measurement
+            e_dot = (-state.vx_mps, -state.vy_mps, -state.r_radps)
         else:
-            e_dot = np.array([ref.vx_mps, ref.vy_mps, ref.r_radps]) - eta_dot
+            e_dot = (ref.vx_mps - state.vx_mps, ref.vy_mps - state.vy_mps,
+                     ref.r_radps - state.r_radps)
 
         self._integrate(e, dt)
-        self._unmet = np.zeros(3)  # consumed: the next allocation reports afresh
+        self._unmet = [0.0, 0.0, 0.0]  # consumed: the next allocation reports afresh
 
-        p = self._gains.kp * e
-        d = self._gains.kd * e_dot
-        tau = p + self._integral + d
-        self.last_terms = PidTerms(e, e_dot, p, self._integral.copy(), d, tau)
+        kp, _, kd, _, _, _ = self._consts
+        i = self._integral
+        p = (kp[0] * e[0], kp[1] * e[1], kp[2] * e[2])
+        d = (kd[0] * e_dot[0], kd[1] * e_dot[1], kd[2] * e_dot[2])
+        tau = (p[0] + i[0] + d[0], p[1] + i[1] + d[1], p[2] + i[2] + d[2])
+        self._terms = (e, e_dot, p, tuple(i), d, tau)
         self._psi_last = state.psi_rad
         X, Y = inertial_to_body(tau[0], tau[1], state.psi_rad)
         return Wrench(X, Y, float(tau[2]))
@@ -203,10 +238,22 @@ class DecentralisedPid:
         ``saturated=False`` from the allocator clears the report regardless of round-off.
         """
         if saturated is False:
-            self._unmet = np.zeros(3)
+            self._unmet = [0.0, 0.0, 0.0]
             return
-        unmet_b = _as_array(tau_demanded) - _as_array(tau_achieved)
-        ux, uy = body_to_inertial(unmet_b[0], unmet_b[1], self._psi_last)
-        unmet = np.array([ux, uy, unmet_b[2]])
-        tol = np.asarray(self.config.saturation_tol)
-        self._unmet = np.where(np.abs(unmet) > tol, unmet, 0.0)
+        dem, ach = _as_floats(tau_demanded), _as_floats(tau_achieved)
+        ux, uy = body_to_inertial(dem[0] - ach[0], dem[1] - ach[1], self._psi_last)
+        unmet = (ux, uy, dem[2] - ach[2])
+        tol = self._constants()[5]
+        self._unmet = [u if abs(u) > t else 0.0 for u, t in zip(unmet, tol, strict=True)]
+
+
+def _sign(x: float) -> int:
+    """np.sign for a float, except that NaN gives 0 (never equal to a nonzero sign)."""
+    return 1 if x > 0.0 else (-1 if x < 0.0 else 0)
+
+
+def _as_floats(tau: Wrench | np.ndarray) -> tuple[float, float, float]:
+    if isinstance(tau, Wrench):
+        return tau.X_n, tau.Y_n, tau.N_nm
+    arr = _as_array(tau)
+    return float(arr[0]), float(arr[1]), float(arr[2])

@@ -31,6 +31,7 @@ produced by PWM > 1500 us.
 
 from __future__ import annotations
 
+import bisect
 import csv
 import math
 from dataclasses import dataclass
@@ -93,6 +94,13 @@ class T200Curve:
         the deadband-edge PWM; demands beyond the curve saturate at 1100 / 1900 us.
         """
         f = np.asarray(f_n, dtype=float)
+        if f.ndim <= 1 and f.size <= _FEW:  # the 100 Hz loop's four thrusters
+            values = f.tolist() if f.ndim else [float(f)]
+            if not all(map(math.isfinite, values)):
+                raise ThrustCurveError(f"f_n must be finite, got {f_n!r}")
+            inverse = _inverse_branches(self, float(voltage_v))
+            out_list = [inverse.pwm_us(x) for x in values]
+            return out_list[0] if f.ndim == 0 else np.array(out_list)
         if not np.all(np.isfinite(f)):
             raise ThrustCurveError(f"f_n must be finite, got {f_n!r}")
         t = self.curve_at(voltage_v)
@@ -110,6 +118,51 @@ class T200Curve:
     def min_thrust_n(self, voltage_v: float) -> float:
         """Most negative (reverse) thrust [N] at voltage_v (full-reverse PWM)."""
         return float(self.curve_at(voltage_v)[0])
+
+
+# Up to this many forces are inverted one by one in plain floats (no array overhead).
+_FEW = 8
+
+
+@dataclass(frozen=True, slots=True)
+class _InverseBranches:
+    """The two invertible branches of the curve at one voltage, as Python lists."""
+
+    thrust_fwd_n: list[float]  # first forward-thrust sample .. full forward
+    pwm_fwd_us: list[float]
+    thrust_rev_n: list[float]  # full reverse .. last reverse-thrust sample
+    pwm_rev_us: list[float]
+
+    def pwm_us(self, f_n: float) -> float:
+        """T200Curve.thrust_to_pwm for one finite force (same arithmetic as np.interp)."""
+        if f_n > 0.0:
+            return _interp(max(f_n, self.thrust_fwd_n[0]), self.thrust_fwd_n, self.pwm_fwd_us)
+        if f_n < 0.0:
+            return _interp(min(f_n, self.thrust_rev_n[-1]), self.thrust_rev_n, self.pwm_rev_us)
+        return NEUTRAL_PWM_US
+
+
+def _interp(x: float, xp: list[float], fp: list[float]) -> float:
+    """np.interp(x, xp, fp) for one value and strictly increasing xp, step for step."""
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[-1]:
+        return fp[-1]
+    j = bisect.bisect_right(xp, x) - 1
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return slope * (x - xp[j]) + fp[j]
+
+
+@lru_cache(maxsize=16)
+def _inverse_branches(curve: T200Curve, voltage_v: float) -> _InverseBranches:
+    """Per-voltage constant work of thrust_to_pwm, cached (the voltage changes slowly)."""
+    t = curve.curve_at(voltage_v)
+    p = curve.pwm_grid_us
+    i_neg, i_pos = _last_negative(t), _first_positive(t)
+    return _InverseBranches(t[i_pos:].tolist(), p[i_pos:].tolist(),
+                            t[: i_neg + 1].tolist(), p[: i_neg + 1].tolist())
 
 
 def _last_negative(t: np.ndarray) -> int:

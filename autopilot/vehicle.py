@@ -154,6 +154,10 @@ class Vehicle:
         self.sim_alive = False  # set by the owner from the sim link (wall clock)
         self.comm_errors = 0  # set by the owner from the GCS link
         self.home: tuple[float, float, float] | None = None
+        # Geodetic origin of the local ENU frame the simulator's ODOMETRY is expressed in
+        # (ArduPilot's EKF origin). Home is where the boat had its first fix; the two
+        # differ when the boat does not start at the frame origin.
+        self.origin: tuple[float, float, float] | None = None
         self.track: Trajectory | None = None
         self.plan_source: str | None = None  # "mission" | "track": the last upload
         self.run: _Run | None = None
@@ -242,7 +246,7 @@ class Vehicle:
             raise PlanError("no home position yet (no GPS fix from the simulator)")
         x, y, psi = (self.state[0], self.state[1], self.state[2]) if self.state else (0, 0, 0)
         return mission_plan(self.store.items(MISSION), self.home, (x, y), psi,
-                            self._settings(), self.store.current_seq)
+                            self._settings(), self.store.current_seq, origin=self.origin)
 
     def plan_problem(self) -> str | None:
         """Why AUTO cannot run now (None: it can)."""
@@ -526,7 +530,7 @@ class Vehicle:
             self._on_esc(frame.esc, t)
         if int(self.params["FB_SOURCE"]) == 1 and self.home is not None:
             if self._estimator is None:
-                self._estimator = ComplementaryEstimator(self.home)
+                self._estimator = ComplementaryEstimator(self.origin)
             self.state = self._estimator.update(frame)
         else:
             self.state = frame.truth
@@ -613,6 +617,11 @@ class Vehicle:
     def _set_home(self, frame: SensorFrame) -> None:
         g = frame.gps
         self.home = (g.lat_deg, g.lon_deg, g.alt_m)
+        if frame.truth is not None:  # the fix is at truth (x, y) of the local frame
+            x, y = frame.truth[0], frame.truth[1]
+            self.origin = local_enu_to_geodetic(-x, -y, 0.0, self.home)
+        else:
+            self.origin = self.home
         self.store.set_home(round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), g.alt_m)
         self.statustext(M.MAV_SEVERITY_INFO, f"Home {g.lat_deg:.7f} {g.lon_deg:.7f}")
         home = self.home_position()
@@ -689,8 +698,8 @@ class Vehicle:
             fix = M.GPS_FIX_TYPE_3D_FIX
         else:
             lat, lon, alt, fix = g.lat_deg, g.lon_deg, g.alt_m, g.fix_type
-        if self.state is not None and self.home is not None:
-            lat, lon, alt = local_enu_to_geodetic(self.state[0], self.state[1], 0.0, self.home)
+        if self.state is not None and self.origin is not None:
+            lat, lon, alt = local_enu_to_geodetic(self.state[0], self.state[1], 0.0, self.origin)
         vel = math.hypot(self.state[3], self.state[4]) if self.state else 0.0
         cog = enu_yaw_to_ned_heading(math.atan2(self.state[4], self.state[3])) if self.state else 0
         return M.MAVLink_gps_raw_int_message(
@@ -699,10 +708,10 @@ class Vehicle:
             12)
 
     def _global_position(self):
-        if self.state is None or self.home is None:
+        if self.state is None or self.origin is None:
             return None
         x, y, psi, vx, vy, _ = self.state
-        lat, lon, alt = local_enu_to_geodetic(x, y, 0.0, self.home)
+        lat, lon, alt = local_enu_to_geodetic(x, y, 0.0, self.origin)
         hdg = round(math.degrees(enu_yaw_to_ned_heading(psi)) * 100) % 36000
         return M.MAVLink_global_position_int_message(
             self._time_boot_ms(), round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 0,

@@ -16,7 +16,7 @@ import logging
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +28,7 @@ from autopilot.esc_monitor import EscMonitor
 from autopilot.feasibility import Feasibility, check_reference
 from autopilot.los import los_heading
 from autopilot.messages import VehicleState
+from autopilot.retiming import RetimedResult, retime
 from autopilot.thrust_curve import max_thrust_n, min_thrust_n
 from autopilot.vehicle_model import load_vehicle_model
 from rehearsal.metrics import compute_metrics
@@ -71,21 +72,42 @@ def initial_pose(scn: Scenario) -> tuple[float, float, float, float, float, floa
     return x0, y0, psi0, u0, v0, ref.r_radps
 
 
+def envelope_config(model, voltage_v: float) -> AllocationConfig:
+    """The thrust envelope the autopilot plans with at this supply voltage."""
+    return AllocationConfig(lxt_m=model.Lxt_m, lyt_m=model.Lyt_m,
+                            f_max_n=min(model.thrust_max_n, float(max_thrust_n(voltage_v))),
+                            f_min_n=max(model.thrust_min_n, float(min_thrust_n(voltage_v))))
+
+
 def feasibility_of(scn: Scenario, model, voltage_v: float) -> Feasibility:
-    cfg = AllocationConfig(lxt_m=model.Lxt_m, lyt_m=model.Lyt_m,
-                           f_max_n=min(model.thrust_max_n, float(max_thrust_n(voltage_v))),
-                           f_min_n=max(model.thrust_min_n, float(min_thrust_n(voltage_v))))
     cvx, cvy = scn.environment.current.velocity(0.0)
-    return check_reference(scn.trajectory, model, cfg, cvx, cvy, scn.failed_thrusters)
+    return check_reference(scn.trajectory, model, envelope_config(model, voltage_v), cvx, cvy,
+                           scn.failed_thrusters)
+
+
+def retimed_scenario(scn: Scenario, model, voltage_v: float,
+                     target_fraction: float = 0.9) -> tuple[Scenario, RetimedResult]:
+    """The scenario with its reference slowed along its path to fit the envelope
+    (autopilot.retiming); a feasible reference comes back unchanged."""
+    cvx, cvy = scn.environment.current.velocity(0.0)
+    res = retime(scn.trajectory, model, envelope_config(model, voltage_v), cvx, cvy,
+                 scn.failed_thrusters, target_fraction)
+    return replace(scn, trajectory=res.trajectory), res
 
 
 def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
                 profile: str = "thesis", duration_s: float | None = None,
-                progress: bool = False) -> RunResult:
-    """One closed-loop run; `duration_s` may shorten it (tests), never lengthen it."""
+                progress: bool = False, retime_reference: bool = False) -> RunResult:
+    """One closed-loop run; `duration_s` may shorten it (tests), never lengthen it.
+
+    retime_reference: first slow an infeasible reference down along its path until its
+    feedforward wrench fits 90 % of the envelope (metrics then carry "retimed")."""
     seed = scn.seed if seed is None else seed
     model = load_vehicle_model()
     voltage = scn.supply_voltage_v if scn.supply_voltage_v is not None else 14.8
+    retimed = None
+    if retime_reference:
+        scn, retimed = retimed_scenario(scn, model, voltage)
     sim = Simulator(load_vessel(profile=profile), scn.environment, seeds=seed,
                     dt_s=1.0 / PHYSICS_HZ, ideal_actuators=ideal,
                     fixed_voltage_v=scn.supply_voltage_v)
@@ -164,6 +186,8 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     metrics["capsized"] = bool(sim.capsized[0])
     metrics["failed_thrusters_detected"] = sorted(i + 1 for i in monitor.failed)
     metrics["vessel_profile"] = profile
+    if retimed is not None:
+        metrics["retimed"] = retimed.as_dict()
     metrics["supply_voltage_v"] = scn.supply_voltage_v
     return RunResult(scn, ideal, seed, metrics, runlog, feas, list(sim.events), statustext)
 
@@ -205,6 +229,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="vessel profile (default thesis)")
     ap.add_argument("--duration", type=float, default=None, help="stop early [s]")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--retime", action="store_true",
+                    help="slow an infeasible reference down along its path to fit the "
+                         "thrust envelope (90 %%) before running it")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -213,7 +240,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"roboboat-offline: {exc}", file=sys.stderr)
         return 2
     res = run_offline(scn, ideal=args.ideal_actuators, seed=args.seed, profile=args.profile,
-                      duration_s=args.duration, progress=sys.stderr.isatty())
+                      duration_s=args.duration, progress=sys.stderr.isatty(),
+                      retime_reference=args.retime)
     out = Path(args.out)
     write_outputs(res, out, figures=not args.no_figures)
     print(summary_line(scn.name, res.metrics, out))

@@ -15,7 +15,8 @@ from concurrent.futures import ProcessPoolExecutor
 from importlib import resources
 from pathlib import Path
 
-from rehearsal.offline import run_offline, write_outputs
+from autopilot.vehicle_model import load_vehicle_model
+from rehearsal.offline import feasibility_of, run_offline, write_outputs
 from rehearsal.scenario import load_scenario
 
 SIMS = tuple(range(1, 10))
@@ -27,21 +28,31 @@ def default_thesis_dir() -> Path:
     return here if here.is_dir() else Path("missions/thesis")
 
 
-def _one(job: tuple[str, bool, str, bool]) -> dict:
-    path, ideal, out, figures = job
+def _one(job: tuple[str, str, str, bool]) -> dict:
+    """kind: "ideal" (thesis thrusters and gains), "t200", or "retimed" (T200 on the
+    reference slowed to fit the envelope)."""
+    path, kind, out, figures = job
     scn = load_scenario(path)
-    res = run_offline(scn, ideal=ideal)
-    folder = Path(out) / f"{scn.name}-{'ideal' if ideal else 't200'}"
-    write_outputs(res, folder, figures=figures)
-    return {"sim": scn.name, "ideal": ideal, "metrics": res.metrics, "thesis": scn.thesis}
+    res = run_offline(scn, ideal=kind == "ideal", retime_reference=kind == "retimed")
+    write_outputs(res, Path(out) / f"{scn.name}-{kind}", figures=figures)
+    return {"sim": scn.name, "kind": kind, "ideal": kind == "ideal", "metrics": res.metrics,
+            "thesis": scn.thesis}
+
+
+def _infeasible(path: Path) -> bool:
+    scn = load_scenario(path)
+    voltage = scn.supply_voltage_v if scn.supply_voltage_v is not None else 14.8
+    return feasibility_of(scn, load_vehicle_model(), voltage).peak_fraction > 1.0
 
 
 def format_table(rows: list[dict]) -> str:
-    by = {(r["sim"], r["ideal"]): r for r in rows}
+    by = {(r["sim"], r["ideal"]): r for r in rows if r.get("kind") != "retimed"}
+    retimed = {r["sim"]: r["metrics"] for r in rows if r.get("kind") == "retimed"}
     out = ["| sim | thesis mean / max e_xy [m] | thesis mean abs(e_psi) [deg] "
            "| ideal mean / max e_xy | ideal abs(e_psi) | T200 mean / max e_xy "
-           "| T200 abs(e_psi) | T200 vs thesis | envelope peak | saturated |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "| T200 abs(e_psi) | T200 vs thesis | envelope peak | saturated "
+           "| T200 on re-timed ref.: mean / max e_xy (duration) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in SIMS:
         name = f"sim{s}"
         if (name, False) not in by:
@@ -59,8 +70,17 @@ def format_table(rows: list[dict]) -> str:
             f"{th['mean_abs_e_psi_deg']:.2f} | {iv} | "
             f"{real['e_xy_m']['mean']:.3f} / {real['e_xy_m']['max']:.3f} | "
             f"{real['e_psi_deg']['mean']:.2f} | {verdict} | {feas * 100:.0f} % | "
-            f"{real['thrust_saturated_fraction'] * 100:.1f} % |")
+            f"{real['thrust_saturated_fraction'] * 100:.1f} % | "
+            f"{_retimed_cell(retimed.get(name))} |")
     return "\n".join(out) + "\n"
+
+
+def _retimed_cell(m: dict | None) -> str:
+    if m is None:
+        return "–"
+    r = m["retimed"]
+    return (f"{m['e_xy_m']['mean']:.3f} / {m['e_xy_m']['max']:.3f} "
+            f"({r['duration_s']:.1f} s, +{r['duration_increase_pct']:.1f} %)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,8 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--real-only", action="store_true")
     args = ap.parse_args(argv)
     folder = Path(args.dir) if args.dir else default_thesis_dir()
-    jobs = [(str(folder / f"sim{s}.toml"), ideal, args.out, not args.no_figures)
-            for s in SIMS for ideal in ((False,) if args.real_only else (True, False))]
+    kinds = ("t200",) if args.real_only else ("ideal", "t200")
+    jobs = [(str(folder / f"sim{s}.toml"), kind, args.out, not args.no_figures)
+            for s in SIMS for kind in kinds]
+    jobs += [(str(folder / f"sim{s}.toml"), "retimed", args.out, not args.no_figures)
+             for s in SIMS if _infeasible(folder / f"sim{s}.toml")]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         rows = list(pool.map(_one, jobs))
     table = format_table(rows)

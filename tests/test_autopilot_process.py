@@ -353,3 +353,17 @@ def test_dead_thruster_detected_from_esc_telemetry_and_mission_still_completes(t
         assert done.mission_state == M.MISSION_STATE_COMPLETE
         status = (tmp_path / "ap" / "statustext.csv").read_text()
         assert "thruster 1 failed" in status
+
+
+def test_boat_started_off_the_frame_origin_reports_its_true_position_and_home(tmp_path):
+    """Home is the first fix (where the boat starts); positions and waypoints use the
+    local frame's own origin, so an offset start is not counted twice."""
+    with Stack(tmp_path, sitl_args=["--start=4,-3,0,0,0,0"]) as s:
+        s.wait_prearm_ok()
+        home = s.wait("HOME_POSITION", timeout=10)
+        pos = s.wait("GLOBAL_POSITION_INT", timeout=10)
+        he, hn, _ = pymap3d.geodetic2enu(home.latitude / 1e7, home.longitude / 1e7, HOME[2],
+                                         *HOME)
+        e, n, _ = pymap3d.geodetic2enu(pos.lat / 1e7, pos.lon / 1e7, HOME[2], *HOME)
+        assert math.hypot(he - 4.0, hn + 3.0) < 0.05
+        assert math.hypot(e - 4.0, n + 3.0) < 0.05

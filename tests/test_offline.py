@@ -218,3 +218,17 @@ def test_summary_table_marks_rows_better_or_infeasible():
     assert "| 6 |" in table and "better" in table.splitlines()[2]
     assert "infeasible ref." in table.splitlines()[3]
     assert not math.isnan(rows[0]["metrics"]["e_xy_m"]["mean"])
+
+
+@pytest.mark.parametrize("sim", [2, 9])
+def test_retimed_infeasible_references_fit_the_envelope_and_are_tracked(sim):
+    """Slowing sims 2 and 9 down along their own paths (autopilot.retiming) makes them
+    feasible; the T200s then follow them with far less error and no long saturation."""
+    plain = run_offline(scenario(sim)).metrics
+    res = run_offline(scenario(sim), retime_reference=True).metrics
+    r = res["retimed"]
+    assert r["peak_envelope_fraction"] <= 0.91 and r["converged"]
+    assert r["duration_s"] > r["original_duration_s"]
+    assert res["feasibility"]["spans_over_100pct_s"] == []
+    assert res["e_xy_m"]["mean"] < 0.5 * plain["e_xy_m"]["mean"]
+    assert res["thrust_saturated_fraction"] < 0.5 * plain["thrust_saturated_fraction"]
