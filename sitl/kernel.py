@@ -253,7 +253,8 @@ def step_one(x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float, nsteps: int
     return status
 
 
-def _step_rows(X: np.ndarray, U: np.ndarray, P: np.ndarray, dt: float, nsteps: int,
+@njit(cache=True, parallel=True)
+def step_batch(X: np.ndarray, U: np.ndarray, P: np.ndarray, dt: float, nsteps: int,
                status: np.ndarray) -> None:
     """Advance N boats (rows of X, U, P) nsteps each; status[i] |= bits, frozen if capsized.
 
@@ -266,6 +267,3 @@ def _step_rows(X: np.ndarray, U: np.ndarray, P: np.ndarray, dt: float, nsteps: i
             continue
         status[i] |= step_one(X[i], U[i], P[i], dt, nsteps)
 
-
-step_batch = njit(cache=True, parallel=True)(_step_rows)
-step_batch_serial = njit(cache=True)(_step_rows)

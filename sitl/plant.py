@@ -64,26 +64,46 @@ def _plant_one(x, u, p, dt, nsub, ideal, cmd, thrust, fault_mode, fault_value, d
     return status
 
 
-def _plant_rows(X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
+@njit(cache=True)
+def _plant_row(i, X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
+               thrust_tab, current_tab, rpm_tab, grid, tau_s, CURRENT, RPM,
+               SUPPLY, cap_ah, r_int, n_cells, soc_grid, ocv_grid, status):
+    """Boat i of the batch (rows of every (N, ...) array belong to one boat)."""
+    if status[i] & STATUS_CAPSIZED:
+        return
+    work = np.empty((5, N_STATE))
+    status[i] |= _plant_one(X[i], U[i], P[i], dt, nsub, ideal, CMD[i], THRUST[i],
+                            FAULT_MODE[i], FAULT_VALUE[i], DERATE[i], thrust_tab,
+                            current_tab, rpm_tab, grid, tau_s, CURRENT[i], RPM[i],
+                            SUPPLY[i], cap_ah, r_int, n_cells, soc_grid, ocv_grid, work)
+
+
+# Two compiled loops over the same per-boat step (one numba function compiled twice with
+# cache=True would share one cache entry, and the serial build would shadow the other).
+
+@njit(cache=True, parallel=True)
+def plant_batch(X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
                 thrust_tab, current_tab, rpm_tab, grid, tau_s, CURRENT, RPM,
                 SUPPLY, cap_ah, r_int, n_cells, soc_grid, ocv_grid, status):
-    """Advance N boats; rows of every (N, ...) array belong to one boat."""
-    n = X.shape[0]
-    for i in prange(n):
-        if status[i] & STATUS_CAPSIZED:
-            continue
-        work = np.empty((5, N_STATE))
-        status[i] |= _plant_one(X[i], U[i], P[i], dt, nsub, ideal, CMD[i], THRUST[i],
-                                FAULT_MODE[i], FAULT_VALUE[i], DERATE[i], thrust_tab,
-                                current_tab, rpm_tab, grid, tau_s, CURRENT[i], RPM[i],
-                                SUPPLY[i], cap_ah, r_int, n_cells, soc_grid, ocv_grid, work)
+    """Advance N boats spread over the cores (batches, Monte-Carlo)."""
+    for i in prange(X.shape[0]):
+        _plant_row(i, X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
+                   thrust_tab, current_tab, rpm_tab, grid, tau_s, CURRENT, RPM,
+                   SUPPLY, cap_ah, r_int, n_cells, soc_grid, ocv_grid, status)
 
 
-#: Spread over the cores: for batches (Monte-Carlo). Same arithmetic per boat.
-plant_batch = njit(cache=True, parallel=True)(_plant_rows)
-#: One thread: for one or a few boats, where thread start-up costs more than it saves
-#: (on a loaded 2-core machine a parallel single-boat step took up to 4 ms, serial 70 us).
-plant_serial = njit(cache=True)(_plant_rows)
+@njit(cache=True)
+def plant_serial(X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
+                 thrust_tab, current_tab, rpm_tab, grid, tau_s, CURRENT, RPM,
+                 SUPPLY, cap_ah, r_int, n_cells, soc_grid, ocv_grid, status):
+    """Advance N boats on one thread: for one or a few boats, where starting threads
+    costs more than it saves (on a loaded 2-core machine a parallel single-boat step
+    took up to 4 ms, serial 70 us)."""
+    for i in range(X.shape[0]):
+        _plant_row(i, X, U, P, dt, nsub, ideal, CMD, THRUST, FAULT_MODE, FAULT_VALUE, DERATE,
+                   thrust_tab, current_tab, rpm_tab, grid, tau_s, CURRENT, RPM,
+                   SUPPLY, cap_ah, r_int, n_cells, soc_grid, ocv_grid, status)
+
 
 #: Below this many boats the simulator steps serially.
 PARALLEL_MIN_BOATS = 64
