@@ -93,7 +93,7 @@ class SitlOptions:
     frame_hz: int = 100
     peer_timeout_s: float = 1.0
     esc_timeout_s: float = 0.5
-    profile: str = "thesis"
+    profile: str = "realistic"
     vessel: str | None = None
     home: Home = field(default_factory=Home)
     environment: Environment = field(default_factory=Environment)
@@ -163,7 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
       help="lockstep: wall seconds without actuator messages before the peer is gone")
     a("--esc-timeout", type=float, default=0.5,
       help="real time: sim seconds without a PWM refresh before an ESC goes neutral")
-    a("--profile", default="thesis", choices=("thesis", "realistic"), help="vessel profile")
+    a("--profile", default="realistic", choices=("thesis", "realistic"),
+      help="vessel profile (default realistic; roboboat-rehearse passes thesis)")
     a("--vessel", default=None, help="vessel TOML (default: the packaged RoboBoat)")
     a("--home", default="46.45,6.6,372", help="LAT,LON,ALT of the local ENU origin")
     a("--current", default=None, help="SPEED,DIR water current [m/s, deg CCW from east]")
@@ -562,6 +563,7 @@ class SitlRunner:
         lock_fps = self.lockstep_frames / self.lockstep_wall_s if self.lockstep_wall_s else None
         return {
             "mode": "lockstep" if self.opt.lockstep else "realtime",
+            "vessel_profile": self.sim.vessel.profile,
             "stop_reason": self.stop_reason, "frames": self.k, "sim_time_s": self.sim.t_s,
             "wall_time_s": wall, "lockstep_frames": self.lockstep_frames,
             "lockstep_wall_s": self.lockstep_wall_s, "lockstep_frames_per_s": lock_fps,

@@ -111,8 +111,8 @@ def drive(peer: SimPeer, first, n: int, pwm_of=lambda k: PWM_FWD) -> list:
 
 
 # ---- lockstep ---------------------------------------------------------------------------
-def test_lockstep_t0_frame_repeats_at_10hz_then_one_10ms_frame_per_actuator_message():
-    sitl = SitlProcess("--lockstep", "--no-noise")
+def test_lockstep_t0_frame_repeats_at_10hz_then_one_10ms_frame_per_actuator_message(tmp_path):
+    sitl = SitlProcess("--lockstep", "--no-noise", log_dir=tmp_path)
     try:
         peer, _ = connect(sitl)
         waiting = peer.frames_for(1.0)
@@ -127,6 +127,8 @@ def test_lockstep_t0_frame_repeats_at_10hz_then_one_10ms_frame_per_actuator_mess
         assert f.time_usec == 510_000
     finally:
         assert sitl.stop() == 0
+    # started without --profile the simulator runs the damped `realistic` hull (issue 2)
+    assert sitl.summary()["vessel_profile"] == "realistic"
 
 
 def _pwm_sequence(k: int) -> list[float]:
@@ -386,7 +388,7 @@ def test_lockstep_truth_equals_offline_style_stepping_with_start_prespin_and_fau
     sitl = SitlProcess("--lockstep", "--seed", "3", "--disturbance", "15", "--current",
                        "0.2,45", "--wind", "2.7,33.7", "--supply", "13", "--start",
                        "1,-2,60,0.4,0.05,0.1", "--prespin", "--fault", "2:dead@0.5",
-                       "--duration", "1", log_dir=tmp_path)
+                       "--duration", "1", "--profile", "thesis", log_dir=tmp_path)
     peer, f = connect(sitl)
     frames = drive(peer, f, 99, _pwm_sequence)
     peer.answer(frames[-1].time_usec, _pwm_sequence(99))
