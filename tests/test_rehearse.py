@@ -1,8 +1,8 @@
 """roboboat-rehearse: the thesis scenarios through real sitl + autopilot processes over
 MAVLink match the in-process reference (rehearsal.offline.run_offline), run
 deterministically in lockstep, survive a thruster failure, and a killed autopilot
-leaves the simulator's ESCs neutral (issue 4, "Show"). Runs are shortened with
---duration to keep CI fast; scripts/rehearse_all.py runs the full nine."""
+leaves the simulator's ESCs neutral (issue 4, "Show"). The nine thesis scenarios run
+at full length (≈ 4 min on 2 cores); the other checks are shortened with --duration."""
 
 from __future__ import annotations
 
@@ -16,25 +16,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.params import load_param_table
 from gcs_scripts.connection import M
 from rehearsal.metrics import without_wall_clock
 from rehearsal.offline import run_offline
 from rehearsal.processes import ProcessGroup
 from rehearsal.rehearse import connect_gcs, load_mission, rehearse, sitl_args, start_stack
+from rehearsal.report import FIGURES
 from rehearsal.runlog import RunLog
 from rehearsal.scenario import load_scenario
 from tests.mavlink_vehicle_stub import REPO
 
 THESIS = REPO / "missions" / "thesis"
 SHORT_S = 10.0
-AUTOPILOT_HAS_DOB = "DOB_ENABLE" in {s.name for s in load_param_table()}
-needs_dob = pytest.mark.xfail(
-    not AUTOPILOT_HAS_DOB, strict=True,
-    reason="the scenarios enable the disturbance observer; the autopilot has no "
-           "DOB_ENABLE parameter yet, so its loop differs from the offline reference")
-
-
 def within(rehearsed: float, offline: float, rel: float, floor: float) -> bool:
     return abs(rehearsed - offline) <= max(rel * abs(offline), floor)
 
@@ -51,13 +44,30 @@ def assert_matches_offline(m: dict, ref: dict) -> None:
     assert m["samples"] == ref["samples"]
 
 
-@needs_dob
-@pytest.mark.parametrize("sim", ["sim2", "sim7", "sim8"])
-def test_shortened_thesis_scenario_matches_offline(sim, tmp_path):
+def _assert_figures(folder: Path) -> None:
+    for name in FIGURES:
+        data = (folder / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+
+
+@pytest.mark.parametrize("sim", [f"sim{k}" for k in (1, 2, 3, 4, 6, 7, 8, 9)])
+def test_thesis_scenario_full_length_through_mavlink_matches_offline(sim, tmp_path):
+    """Issue 4: each thesis scenario, whole track, real T200 emulation, truth feedback:
+    the rehearsal's mean/max e_xy within 5 % (or 5 mm) and mean |e_psi| within 5 % (or
+    0.05 deg) of the offline runner's (sim 5 has its own test below). Rows 1, 2, 3, 8
+    and 9 saturate the thrusters, so saturated stretches are compared too."""
     path = THESIS / f"{sim}.toml"
-    res = rehearse(path, tmp_path / sim, duration_s=SHORT_S, figures=False)
-    ref = run_offline(load_scenario(path), duration_s=SHORT_S).metrics
+    figures = sim == "sim4"  # one run writes the offline runner's figures, checked below
+    res = rehearse(path, tmp_path / sim, figures=figures)
+    ref = run_offline(load_scenario(path)).metrics
+    assert res.metrics["sim_time_s"] == pytest.approx(ref["sim_time_s"], abs=1e-9)
+    assert res.metrics["sim_time_s"] == pytest.approx(res.mission.duration_s, abs=0.011)
     assert_matches_offline(res.metrics, ref)
+    assert res.metrics["thrust_saturated_fraction"] == pytest.approx(
+        ref["thrust_saturated_fraction"], abs=0.01)
+    assert res.exit_codes == {"roboboat-sitl": 0, "roboboat-autopilot": 0}
+    if figures:
+        _assert_figures(tmp_path / sim)
 
 
 def test_mavlink_path_matches_offline_with_the_same_loop(tmp_path):
@@ -88,16 +98,19 @@ def test_two_lockstep_runs_with_one_seed_are_identical(tmp_path):
 
 
 def test_sim5_thruster_1_dies_and_the_autopilot_finds_out_from_esc_telemetry(tmp_path):
-    res = rehearse(THESIS / "sim5.toml", tmp_path / "sim5", duration_s=20.0, figures=False)
+    """The whole 300 s ellipse: thruster 1 dies in the simulator at t = 0.5 s, the
+    autopilot learns it from ESC telemetry alone, and three thrusters finish the track
+    as the offline reference does."""
+    res = rehearse(THESIS / "sim5.toml", tmp_path / "sim5", figures=False)
     m = res.metrics
     assert m["failed_thrusters_detected"] == [1]
     t_fail = [t for t, text in res.statustext if text.startswith("thruster 1 failed")]
     assert t_fail and t_fail[0] <= 1.0, "declared failed within 1 s of sim time"
     assert np.max(np.abs(res.log.col("f1_n"))) < 0.01, "the dead thruster gives no thrust"
+    assert m["sim_time_s"] == pytest.approx(300.0, abs=0.011), "the ellipse is finished"
     assert m["e_xy_m"]["max"] < 0.15, "three thrusters keep the boat on the ellipse"
-    if AUTOPILOT_HAS_DOB:
-        ref = run_offline(load_scenario(THESIS / "sim5.toml"), duration_s=20.0).metrics
-        assert_matches_offline(m, ref)
+    ref = run_offline(load_scenario(THESIS / "sim5.toml")).metrics
+    assert_matches_offline(m, ref)
 
 
 def _log_time(line: str) -> float:
