@@ -304,6 +304,7 @@ def design_gains_with_lag(
     *,
     lag_pole_ratio: float = 1.0,
     current_angle_rad: float = THESIS_CURRENT_ANGLE_RAD,
+    heading_robust: bool = True,
 ) -> LagAwareDesign:
     """Gains for real (lagging) thrusters; tau_a_s defaults to the model's spin-up lag.
 
@@ -311,10 +312,22 @@ def design_gains_with_lag(
     the other two are real, so all damping ratios are >= the design's zeta (>= 0.537 for
     all nine thesis runs) and every real part is negative. ``axes[dof].stretch`` tells a
     scenario how much slower than the thesis spec it had to be.
+
+    heading_robust: the x and y loops act on inertial errors, so which hull drag damps
+    them depends on the heading (pointing north, the y loop pushes through surge). The
+    thesis's assignment (x: surge drag, y: sway drag) is right only near psi = 0. Behind
+    the lag the damping enters the poles' fixed sum, so y gains placed with the large
+    sway drag go unstable when the bow points along y (sims 4/5: +0.12 1/s, a +-0.3 m
+    limit cycle station-keeping after the ellipse). Designed against the smaller (surge)
+    drag, both loops keep their poles at that worst heading and only gain damping at
+    others (checked for every damping from 0 to the sway drag in tests/test_gains.py).
     """
     tau = model.spinup_tau_s if tau_a_s is None else tau_a_s
     masses = plant_inertia(model)
     dampings = plant_damping(model, current_speed_mps, current_angle_rad)
+    if heading_robust:
+        b_min = min(dampings[0], dampings[1])
+        dampings = (b_min, b_min, dampings[2])
     axes = {
         dof: design_axis_gains_with_lag(tp_s, ts_s, a, m, b, tau, lag_pole_ratio)
         for dof, a, m, b in zip(DOFS, (a_x, a_y, a_psi), masses, dampings, strict=True)

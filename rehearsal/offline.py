@@ -97,8 +97,13 @@ def retimed_scenario(scn: Scenario, model, voltage_v: float,
 
 def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
                 profile: str = "thesis", duration_s: float | None = None,
-                progress: bool = False, retime_reference: bool = False) -> RunResult:
+                progress: bool = False, retime_reference: bool = False,
+                hold_s: float = 0.0) -> RunResult:
     """One closed-loop run; `duration_s` may shorten it (tests), never lengthen it.
+
+    hold_s [s]: keep running after the reference ends, station-keeping at its end point
+    and heading (the reference holds both), so what the loop does once saturation is
+    over can be watched (windup shows as overshoot, a limit cycle as thrust ringing).
 
     retime_reference: first slow an infeasible reference down along its path until its
     feedforward wrench fits 90 % of the envelope (metrics then carry "retimed")."""
@@ -126,7 +131,10 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     monitor = EscMonitor()
     statustext: list[tuple[float, str]] = []
 
+    if not (math.isfinite(hold_s) and hold_s >= 0.0):
+        raise ValueError(f"hold_s {hold_s}: must be a finite number of seconds >= 0")
     duration = scn.duration_s if duration_s is None else min(duration_s, scn.duration_s)
+    duration += hold_s
     n_ctrl = round(duration * CONTROL_HZ)
     nsub = PHYSICS_HZ // CONTROL_HZ
     runlog = RunLog(n_ctrl)
@@ -189,6 +197,7 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     if retimed is not None:
         metrics["retimed"] = retimed.as_dict()
     metrics["supply_voltage_v"] = scn.supply_voltage_v
+    metrics["hold_s"] = hold_s
     return RunResult(scn, ideal, seed, metrics, runlog, feas, list(sim.events), statustext)
 
 
@@ -228,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="thesis", choices=("thesis", "realistic"),
                     help="vessel profile (default thesis)")
     ap.add_argument("--duration", type=float, default=None, help="stop early [s]")
+    ap.add_argument("--hold", type=float, default=0.0, metavar="S",
+                    help="run S seconds past the reference's end, holding its end point")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--retime", action="store_true",
                     help="slow an infeasible reference down along its path to fit the "
@@ -239,9 +250,12 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         print(f"roboboat-offline: {exc}", file=sys.stderr)
         return 2
+    if not (math.isfinite(args.hold) and args.hold >= 0.0):
+        print(f"roboboat-offline: --hold {args.hold}: must be >= 0 s", file=sys.stderr)
+        return 2
     res = run_offline(scn, ideal=args.ideal_actuators, seed=args.seed, profile=args.profile,
                       duration_s=args.duration, progress=sys.stderr.isatty(),
-                      retime_reference=args.retime)
+                      retime_reference=args.retime, hold_s=args.hold)
     out = Path(args.out)
     write_outputs(res, out, figures=not args.no_figures)
     print(summary_line(scn.name, res.metrics, out))

@@ -61,6 +61,7 @@ CONTROL_HZ = 100
 # scenario settings an autopilot may not implement yet: a warning, not an error
 OPTIONAL_PARAMS = frozenset({"DOB_ENABLE"})
 STARTUP_TIMEOUT_S = 30.0  # cold start of both processes to the first GCS heartbeat
+REALTIME_TAIL_S = 0.5  # real time: vehicle seconds run past the plan, so its last frame is logged
 DEFAULT_BATTERY_V = 14.8  # offline.run_offline's nominal voltage when no supply is fixed
 # truth.csv columns copied into the RunLog (the rest comes from control.csv)
 TRUTH_COLUMNS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "r_radps", "f1_n", "f2_n",
@@ -119,8 +120,15 @@ def _flow_arg(option: str, flow) -> list[str]:
     return [f"{option}={flow.speed_mps!r},{flow.direction_deg!r}"] if flow.speed_mps else []
 
 
-def sitl_args(mission: Mission, seed: int, duration_s: float | None) -> list[str]:
-    """Sim-side options (contract issue 4): environment, faults, start pose, prespin."""
+def sitl_args(mission: Mission, seed: int, duration_s: float | None,
+              realtime: bool = False) -> list[str]:
+    """Sim-side options (contract issue 4): environment, faults, start pose, prespin.
+
+    Lockstep: sim time waits at 0 until armed, so the boat starts as the offline runner's
+    does (on the reference, moving with it, thrusters pre-spun). Real time: the clock runs
+    while the mission is uploaded, so the boat waits moored at the start pose, at rest,
+    and is cast off when the autopilot arms (the first seconds then differ from the
+    offline runner's: the hull starts from rest and the ESCs from neutral)."""
     args = ["--seed", str(seed), "--profile", "thesis"]
     if duration_s is not None:
         args += ["--duration", repr(duration_s)]
@@ -128,8 +136,11 @@ def sitl_args(mission: Mission, seed: int, duration_s: float | None) -> list[str
         scn = mission.scenario or SimpleNamespace(trajectory=mission.trajectory,
                                                   start_on_reference=True)
         x, y, psi, u, v, r = initial_pose(scn)
+        if realtime:
+            u = v = r = 0.0
         pose = ",".join(repr(float(c)) for c in (x, y, math.degrees(psi), u, v, r))
-        args += [f"--start={pose}", "--prespin"]  # '=': the pose may start with '-'
+        args += [f"--start={pose}"]  # '=': the pose may start with '-'
+        args += ["--moored"] if realtime else ["--prespin"]
     scn = mission.scenario
     if scn is not None:
         env = scn.environment
@@ -298,7 +309,10 @@ class RehearsalResult:
 
 
 def _fly(link: Link, stack: Stack, mission: Mission, duration_s: float | None,
-         timeout_s: float, progress: bool, unsupported: list[str]) -> MonitorResult:
+         timeout_s: float, progress: bool, unsupported: list[str],
+         realtime: bool = False) -> tuple[MonitorResult, float]:
+    """Set up, arm and follow the mission; returns what the monitor saw and the wall
+    clock (perf_counter) at arming, where the plan's time starts."""
     if mission.scenario is not None:
         for name, value in scenario_params(mission.scenario).items():
             try:
@@ -318,10 +332,29 @@ def _fly(link: Link, stack: Stack, mission: Mission, duration_s: float | None,
         raise RehearsalError(f"pre-arm checks still failing after {STARTUP_TIMEOUT_S:g} s")
     link.set_mode("AUTO")
     link.arm(True)  # armed in AUTO: the plan starts at this frame (sim time 0 in lockstep)
-    # With a known duration the sitl stops itself (--duration) and that ends the run.
-    return monitor(link, timeout_s, progress=progress,
-                   stop=lambda: (not stack.sitl.running()) or not stack.autopilot.running(),
-                   stop_on_complete=duration_s is None, duration_s=duration_s)
+    armed_wall = time.perf_counter()
+    # Lockstep with a known duration: the sitl stops itself (--duration) and that ends
+    # the run. Real time: sim time has been running since the sitl started (uploads and
+    # arming took some of it), so the run ends duration_s of vehicle time after arming.
+    clock = {"armed_s": None, "now_s": None}
+
+    def on_message(msg: object) -> None:
+        if hasattr(msg, "time_boot_ms"):
+            clock["now_s"] = msg.time_boot_ms / 1000.0
+            if clock["armed_s"] is None:
+                clock["armed_s"] = clock["now_s"]
+
+    def stop() -> bool:
+        if not (stack.sitl.running() and stack.autopilot.running()):
+            return True
+        if realtime and duration_s is not None and clock["armed_s"] is not None:
+            return clock["now_s"] >= clock["armed_s"] + duration_s + REALTIME_TAIL_S
+        return False
+
+    mon = monitor(link, timeout_s, progress=progress, stop=stop,
+                  stop_on_complete=duration_s is None, duration_s=duration_s,
+                  on_message=on_message)
+    return mon, armed_wall
 
 
 def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = False,
@@ -348,20 +381,21 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
             speed if realtime else 1.0))
     unsupported: list[str] = []
     with ProcessGroup() as group:
-        argv = sitl_args(mission, seed, sitl_stop_s) + list(extra_sitl_args or [])
+        argv = sitl_args(mission, seed, None if realtime else sitl_stop_s, realtime) + list(
+            extra_sitl_args or [])
         stack = start_stack(group, log_dir, argv, realtime=realtime, speed=speed)
         link = connect_gcs(stack)
-        wall0 = time.perf_counter()
         try:
-            mon = _fly(link, stack, mission, sitl_stop_s, timeout_s, progress, unsupported)
+            mon, armed_wall = _fly(link, stack, mission, sitl_stop_s, timeout_s, progress,
+                                   unsupported, realtime)
         finally:
             link.close()
-        wall = time.perf_counter() - wall0
+        wall = time.perf_counter() - armed_wall  # the plan's wall time: from arming on
         if plan_s is None and not mon.completed:
             stack.check_alive()
             raise RehearsalError(f"mission not complete after {timeout_s:g} s wall "
                                  f"(items reached: {mon.reached})")
-        if plan_s is not None and stack.sitl.running():
+        if plan_s is not None and not realtime and stack.sitl.running():
             raise RehearsalError(f"the sitl did not reach t = {plan_s:g} s within "
                                  f"{timeout_s:g} s wall")
         exit_codes = group.stop_all()

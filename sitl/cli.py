@@ -21,6 +21,10 @@ module only schedules it against the simulator link (`sitl.sim_link`) and the cl
   ESC lag states start at the steady thrust of the first actuator command (offline:
   `sim.thrust_n[0] = forces of the first command`); a fault K:MODE@T is applied at the
   first frame (lockstep) or physics step (real time) whose time is >= T.
+- `--moored`: the hull is held at its start pose, at rest (a boat tied at the dock), until
+  the first actuator message that says armed; sim time, environment and ESCs run on. In
+  real time this is what keeps the boat where the mission starts while a ground station
+  uploads it (lockstep needs no mooring: its clock waits for the autopilot).
 SIGINT/SIGTERM stop cleanly: truth.csv flushed, events.json and sitl_summary.json written,
 drop counts reported.
 """
@@ -102,6 +106,7 @@ class SitlOptions:
     faults: tuple[FaultSpec, ...] = ()
     start: tuple[float, float, float, float, float, float] | None = None
     prespin: bool = False
+    moored: bool = False  # hull held at the start pose until the first armed command
     noise: SensorNoise = field(default_factory=SensorNoise)
     gps_hz: float = GPS_RATE_HZ
     state_hz: float = 25.0
@@ -178,6 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
       help="initial pose and body velocity (ENU m, deg, m/s, rad/s)")
     a("--prespin", action="store_true",
       help="ESCs start at the steady thrust of the first actuator command")
+    a("--moored", action="store_true",
+      help="hold the hull at its start pose, at rest, until the autopilot arms")
     noise = SensorNoise()
     for name, unit in (("accel", "m/s^2"), ("gyro", "rad/s"), ("mag", "gauss"),
                        ("baro", "hPa"), ("gps-pos", "m"), ("gps-alt", "m"),
@@ -262,7 +269,7 @@ def options_from_args(ns: argparse.Namespace) -> SitlOptions:
         physics_hz=ns.physics_hz, frame_hz=ns.frame_hz, peer_timeout_s=ns.peer_timeout,
         esc_timeout_s=ns.esc_timeout, profile=ns.profile, vessel=ns.vessel, home=home,
         environment=env, seed=ns.seed, supply_v=ns.supply,
-        faults=tuple(parse_fault(f) for f in ns.fault), start=start, prespin=ns.prespin,
+        faults=tuple(parse_fault(f) for f in ns.fault), start=start, prespin=ns.prespin, moored=ns.moored,
         noise=noise, gps_hz=ns.gps_hz, state_hz=ns.state_hz, esc_hz=ns.esc_hz,
         log_dir=ns.log_dir, duration_s=ns.duration, status_interval_s=ns.status_interval)
 
@@ -312,6 +319,7 @@ class SitlRunner:
         self.esc_count = 0
         self._faults = sorted(opt.faults, key=lambda f: f.at_s)
         self._prespin_pending = opt.prespin
+        self._moored = opt.moored
         self.first_actuator_t_s: float | None = None
         self.stop_reason: str | None = None
         self.mode = "waiting" if opt.lockstep else "realtime"
@@ -390,15 +398,30 @@ class SitlRunner:
         if self.opt.duration_s is not None and self.t_us * 1e-6 >= self.opt.duration_s - 1e-9:
             self.stop_reason = self.stop_reason or "duration"
 
-    def step_frame(self, pwm: np.ndarray) -> None:
+    def step_frame(self, pwm: np.ndarray, armed: bool = True) -> None:
         """Lockstep: hold pwm over one frame, exactly as rehearsal/offline.py steps."""
+        self._cast_off(armed)
         self._apply_due_faults(self.t_us * 1e-6)
         if self.first_actuator_t_s is None:
             self._on_first_command(pwm)
         self.pwm = pwm
         self.frame_pwm = pwm
-        self.sim.step(pwm, self.nsub)
+        self._step(pwm, self.nsub)
         self._finish_frame()
+
+    def _step(self, pwm: np.ndarray, n_substeps: int) -> None:
+        """sim.step, except that a moored hull keeps its pose and stays at rest."""
+        if not self._moored:
+            self.sim.step(pwm, n_substeps)
+            return
+        hull = self.sim.X.copy()
+        self.sim.step(pwm, n_substeps)
+        self.sim.X[:] = hull
+
+    def _cast_off(self, armed: bool) -> None:
+        if self._moored and armed:
+            self._moored = False
+            self._event("cast_off", "armed: the hull is released from its mooring")
 
     # ---- status --------------------------------------------------------------------
     def status_line(self) -> str:
@@ -444,7 +467,7 @@ class SitlRunner:
                 for m in link.poll():
                     if self.first_actuator_t_s is None and m.time_usec == self.t_us:
                         self.mode = "lockstep"
-                        self.step_frame(m.pwm_us)
+                        self.step_frame(m.pwm_us, m.armed)
                     else:
                         link.counters.stale += 1
         t_lock = time.perf_counter()
@@ -469,7 +492,7 @@ class SitlRunner:
                 continue
             for m in link.poll():
                 if m.time_usec == self.t_us:
-                    self.step_frame(m.pwm_us)
+                    self.step_frame(m.pwm_us, m.armed)
                     last_act = time.perf_counter()
                     if self.stop_reason is not None:
                         break
@@ -527,7 +550,7 @@ class SitlRunner:
                 self.pwm = self.neutral.copy()
                 self._event("esc_timeout", f"PWM not refreshed for {opt.esc_timeout_s:g} s "
                             "sim time: ESCs neutral")
-            sim.step(self.pwm, 1)
+            self._step(self.pwm, 1)
             self.frame_pwm = self.pwm
             n += 1
             sub += 1
@@ -544,6 +567,7 @@ class SitlRunner:
         if free_run:
             return True
         m = msgs[-1]
+        self._cast_off(any(x.armed for x in msgs))
         if self.first_actuator_t_s is None:
             self._on_first_command(m.pwm_us)
         self.pwm = m.pwm_us

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from autopilot.gains import (
+    axis_closed_loop_poles,
     closed_loop_poles,
     damping_ratios,
     design_gains,
@@ -133,8 +134,12 @@ def test_sim1_thesis_x_gains_behind_0p1s_lag_ring_with_damping_below_0p2() -> No
 def test_lag_aware_gains_place_all_poles_damped_at_least_0p5_behind_0p1s_lag(sim: int) -> None:
     tp, ts, ax, ay, apsi, vc, _ = THESIS_TABLE[sim]
     design = design_gains_with_lag(tp, ts, ax, ay, apsi, vc, MODEL, 0.1)
-    # The poles recomputed from the gains, with the lag, are the ones the designer placed.
-    poles = closed_loop_poles(design.gains, MODEL, 0.1, vc)
+    # The poles recomputed from the gains, with the lag, are the ones the designer placed
+    # (x and y with the surge drag, the worst heading: see the heading-robust test).
+    b_surge = plant_damping(MODEL, vc)[0]
+    poles = {dof: axis_closed_loop_poles(design.gains.axis(dof), m, b, 0.1)
+             for dof, m, b in (("x", MODEL.mass_kg, b_surge), ("y", MODEL.mass_kg, b_surge),
+                               ("psi", MODEL.I33_kgm2, 0.0))}
     for dof, axis in design.axes.items():
         np.testing.assert_allclose(np.sort_complex(poles[dof]), np.sort_complex(axis.poles))
         sigma_k = 4.0 / (axis.stretch * ts)
@@ -142,6 +147,42 @@ def test_lag_aware_gains_place_all_poles_damped_at_least_0p5_behind_0p1s_lag(sim
         assert axis.a_radps > 0.0
     assert is_stable(poles, min_damping=0.5)
     assert max_real_part(poles) < 0.0
+
+
+@pytest.mark.parametrize("sim", sorted(THESIS_TABLE))
+def test_real_gains_keep_x_and_y_stable_at_every_heading(sim: int) -> None:
+    """The x and y loops act on inertial errors: pointing east the x loop pushes through
+    surge, pointing north through sway, at speed the drag adds more. Behind the 0.1 s lag
+    the scenario's real gains must be stable for every damping from 0 (still water, at
+    rest) to the sway drag at the design current; the thesis's x/surge, y/sway
+    assignment failed this for sims 4/5 (y loop +0.12 1/s with surge damping)."""
+    tp, ts, ax, ay, apsi, vc, _ = THESIS_TABLE[sim]
+    design = design_gains_with_lag(tp, ts, ax, ay, apsi, vc, MODEL, 0.1)
+    b_surge, b_sway, _ = plant_damping(MODEL, vc)
+    assert b_sway > 10 * b_surge
+    for dof in ("x", "y"):
+        gains = design.gains.axis(dof)
+        for b in np.linspace(0.0, b_sway, 41):
+            poles = axis_closed_loop_poles(gains, MODEL.mass_kg, b, 0.1)
+            assert max_real_part(poles) < -0.02, (dof, b, poles)
+    # the thesis's assignment, for contrast: sim 4's y gains go unstable pointing north
+    if sim == 4:
+        legacy = design_gains_with_lag(tp, ts, ax, ay, apsi, vc, MODEL, 0.1,
+                                       heading_robust=False).gains.y
+        assert max_real_part(axis_closed_loop_poles(legacy, MODEL.mass_kg, b_surge, 0.1)) \
+            == pytest.approx(0.12, abs=0.01)
+
+
+def test_scenario_files_carry_the_designers_real_gains() -> None:
+    """missions/thesis/simN.toml [gains.real] = design_gains_with_lag of its [design]
+    values, to the 4 significant digits written there (no hand-typed gains)."""
+    from rehearsal.scenario import load_scenario
+
+    for sim, (tp, ts, ax, ay, apsi, vc, _) in THESIS_TABLE.items():
+        scn = load_scenario(Path(__file__).resolve().parents[1] / "missions" / "thesis"
+                            / f"sim{sim}.toml")
+        want = _flat(design_gains_with_lag(tp, ts, ax, ay, apsi, vc, MODEL, 0.1).gains)
+        np.testing.assert_allclose(_flat(scn.gains_real), want, rtol=6e-4, err_msg=f"sim{sim}")
 
 
 def test_lag_aware_design_keeps_tp_ts_where_lag_allows_and_stretches_sims_3_and_8() -> None:
@@ -161,7 +202,8 @@ def test_lag_aware_design_keeps_tp_ts_where_lag_allows_and_stretches_sims_3_and_
 
 def test_lag_aware_design_with_zero_lag_is_the_thesis_design() -> None:
     tp, ts, ax, ay, apsi, vc, _ = THESIS_TABLE[5]
-    lagless = design_gains_with_lag(tp, ts, ax, ay, apsi, vc, MODEL, 0.0)
+    lagless = design_gains_with_lag(tp, ts, ax, ay, apsi, vc, MODEL, 0.0,
+                                    heading_robust=False)
     np.testing.assert_allclose(_flat(lagless.gains), _flat(_design(5)))
 
 

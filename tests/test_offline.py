@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from autopilot.vehicle_model import load_vehicle_model
-from rehearsal.metrics import without_wall_clock
+from rehearsal.metrics import tracking_errors, without_wall_clock
 from rehearsal.offline import feasibility_of, main, run_offline
 from rehearsal.scenario import ScenarioError, load_scenario
 from rehearsal.thesis_table import format_table
+from sitl.environment import Environment
 
 THESIS_DIR = Path(__file__).resolve().parents[1] / "missions" / "thesis"
 
@@ -140,26 +141,58 @@ def test_real_t200_runs_beat_the_thesis_on_every_feasible_row(sim):
         assert m["failed_thrusters_detected"] == [1]  # found from ESC current alone
 
 
+HOLD_S = 30.0  # station-keeping at the end point after the track: where saturation ends
+
+
 @pytest.mark.parametrize("sim", [1, 2, 9])
 def test_infeasible_rows_stay_controlled_after_saturation_ends(sim):
-    res = run_offline(scenario(sim), ideal=False)
-    log = res.log
-    t = log.col("t_s")
-    sat = log.col("saturated") > 0.5
-    from rehearsal.metrics import tracking_errors
-    e_xy, _ = tracking_errors(log)
-    assert not res.metrics["capsized"]
-    assert np.all(np.abs(log.cols("f1_n", "f2_n", "f3_n", "f4_n")) <= 40.5)  # limits held
-    if sim == 1:
-        # the corner saturates at ~46 s; 10 s later the error is back to its pre-corner size
-        before = e_xy[(t > 20) & (t < 40)]
-        after = e_xy[(t > 56) & (t < 70)]
-        assert np.max(after) < 1.5 * np.max(before)
-        assert not np.any(sat[t > 56])
-    else:
-        # error bounded by what the envelope excess explains, no divergence
-        assert np.max(e_xy) < 1.5
-        assert res.metrics["thrust_saturated_fraction"] > 0.1
+    """Rows 1, 2 and 9 saturate the T200s (sims 2 and 9 until the track's last second),
+    so each run goes on for 30 s past the end, holding the end point: saturation must
+    stop within 5 s, then no windup (the error settles to the centimetres that the 15 N
+    disturbance explains) and no limit cycle (in calm water the thrusts go flat)."""
+    base = scenario(sim)
+    end_s = base.duration_s
+    for calm in (False, True):
+        scn = replace(base, environment=Environment()) if calm else base
+        res = run_offline(scn, ideal=False, hold_s=HOLD_S)
+        log = res.log
+        t = log.col("t_s")
+        sat = log.col("saturated") > 0.5
+        e_xy, e_psi = tracking_errors(log)
+        forces = log.cols("f1_n", "f2_n", "f3_n", "f4_n")
+        assert not res.metrics["capsized"]
+        assert res.metrics["sim_time_s"] == pytest.approx(end_s + HOLD_S, abs=0.011)
+        assert np.all(forces <= 40.5) and np.all(forces >= -32.0)  # limits held at 13 V
+        if not calm:
+            assert sat[t < end_s].mean() > 0.03, "the row really saturates on the track"
+        assert not np.any(sat[t > end_s + 5.0]), "saturation ends after the reference"
+        late = t > end_s + HOLD_S - 20.0
+        assert np.max(e_xy[late]) < (0.01 if calm else 0.03)
+        if calm:  # nothing left to fight: a limit cycle would show as ringing thrust
+            assert np.max(np.std(forces[late], axis=0)) < 1.0
+            # with (almost) no thrust demanded the T200 deadband quantises the yaw moment
+            # (the smallest thrust is ~0.4 N at the deadband edge): the heading hunts by
+            # a few degrees (sim 2: up to ~5 deg); README "Known gaps"
+            assert np.max(np.abs(e_psi[late])) < math.radians(6.0)
+        else:
+            assert np.max(np.abs(e_psi[late])) < math.radians(0.5)
+
+
+@pytest.mark.parametrize("sim", [4, 5])
+def test_station_keeping_after_the_ellipse_does_not_limit_cycle(sim):
+    """Regression: the ellipse ends with the bow pointing north, so the inertial y loop
+    pushes through surge, whose drag is 20x smaller than the sway drag its gains were once
+    designed with; behind the 0.1 s lag that loop was unstable (+0.12 1/s) and held the end
+    point in a +-0.3 m, +-28 N saturating limit cycle. Heading-robust gains (designed
+    against the smaller drag) hold it still."""
+    base = scenario(sim)
+    res = run_offline(replace(base, environment=Environment()), ideal=False, hold_s=HOLD_S)
+    t = res.log.col("t_s")
+    e_xy, _ = tracking_errors(res.log)
+    late = t > base.duration_s + HOLD_S - 20.0
+    forces = res.log.cols("f1_n", "f2_n", "f3_n", "f4_n")[late]
+    assert np.max(e_xy[late]) < 0.01
+    assert np.max(np.std(forces, axis=0)) < 1.0
 
 
 def test_ideal_runs_reproduce_or_explain_the_thesis_rows():

@@ -108,7 +108,7 @@ def test_pitch_release_from_minus_3_deg_does_not_grow():
     theta = traj[:, 4]
     peaks = [np.max(np.abs(theta[i:i + 400])) for i in range(0, len(theta) - 400, 400)]
     assert max(peaks) == pytest.approx(3.0 * DEG, rel=0.01)
-    assert min(peaks) > 0.95 * 3.0 * DEG  # no damping without drag either
+    assert min(peaks) > 0.99 * 3.0 * DEG  # no damping without drag either: within 1 %
 
 
 def test_hydrostatics_non_conservative_loop_circulation_is_small_and_reported():

@@ -173,3 +173,21 @@ def test_ground_station_mission_files_rehearse_to_completion_in_wind_and_current
     assert m["e_xy_m"]["max"] < 0.10  # the square is easy: feedforward + observer
     assert m["sim_time_s"] > 80.0  # 80 m at 0.8 m/s with stops at the corners
     assert (tmp_path / "out" / "metrics.json").exists()
+
+
+def test_bare_track_file_in_real_time_at_speed_5_with_figures(tmp_path):
+    """A track file (no scenario around it) rehearsed with --realtime --speed 5: the sitl
+    paces itself to 5x the wall clock, the track is flown, the offline runner's figures
+    are written."""
+    track = REPO / "missions" / "tracks" / "track5_line.toml"
+    res = rehearse(track, tmp_path / "rt", realtime=True, speed=5.0, duration_s=10.0)
+    m = res.metrics
+    assert m["sim_time_s"] == pytest.approx(10.0, abs=0.011)
+    summary = json.loads((tmp_path / "rt" / "logs" / "sitl" / "sitl_summary.json").read_text())
+    assert summary["mode"] == "realtime"
+    assert summary["sim_time_s"] / summary["wall_time_s"] == pytest.approx(5.0, rel=0.05)
+    # the plan's own figure (arming to the end seen over MAVLink) includes the link's latency
+    assert 3.0 < m["realtime_factor"] <= 5.2
+    assert m["e_xy_m"]["max"] < 0.10
+    assert res.exit_codes == {"roboboat-sitl": 0, "roboboat-autopilot": 0}
+    _assert_figures(tmp_path / "rt")

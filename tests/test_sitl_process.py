@@ -339,6 +339,38 @@ def test_realtime_2s_wall_is_2s_sim_and_unrefreshed_pwm_goes_neutral_after_05s(t
     assert sitl.summary()["step_lateness"]["count"] > 500
 
 
+def test_moored_hull_holds_its_start_pose_in_a_current_until_armed(tmp_path):
+    """--moored (real time): with a 0.3 m/s current and the ESCs commanded while
+    disarmed, the hull stays at the --start pose, at rest; the first armed actuator
+    message casts it off, and then the current and thrust move it."""
+    sitl = SitlProcess("--speed", "4", "--moored", "--current", "0.3,0",
+                       "--start", "2,3,30,0,0,0", log_dir=tmp_path)
+    try:
+        peer, f = connect(sitl)
+        w0 = time.perf_counter()
+        while time.perf_counter() - w0 < 1.0:  # 4 s of sim time, disarmed
+            peer.answer(f.time_usec, PWM_FWD, armed=False)
+            f = peer.next_frame(1.0, latest=True)
+        t_armed = f.time_usec * 1e-6
+        while time.perf_counter() - w0 < 2.0:  # 4 s more, armed
+            peer.answer(f.time_usec, PWM_FWD, armed=True)
+            f = peer.next_frame(1.0, latest=True)
+    finally:
+        assert sitl.stop() == 0
+    tr = load_truth_csv(tmp_path / "truth.csv")
+    moored = tr["t_s"] < t_armed - 0.05
+    assert moored.sum() > 300
+    for col, want in (("x_m", 2.0), ("y_m", 3.0), ("psi_rad", math.radians(30.0)),
+                      ("vx_mps", 0.0), ("vy_mps", 0.0), ("r_radps", 0.0)):
+        np.testing.assert_allclose(tr[col][moored], want, atol=1e-9, err_msg=col)
+    events = json.loads((tmp_path / "events.json").read_text())
+    cast = [e for e in events if e["kind"] == "cast_off"]
+    assert len(cast) == 1 and abs(cast[0]["t_s"] - t_armed) < 0.3
+    free = tr["t_s"] > cast[0]["t_s"] + 2.0  # equal thrust on all four: the current alone
+    drift = np.hypot(tr["x_m"][free] - 2.0, tr["y_m"][free] - 3.0)
+    assert drift[0] > 0.1 and drift[-1] > drift[0] + 0.2
+
+
 def test_realtime_speed_2_advances_4s_sim_in_2s_wall():
     sitl = SitlProcess("--speed", "2")
     try:
