@@ -269,7 +269,8 @@ def options_from_args(ns: argparse.Namespace) -> SitlOptions:
         physics_hz=ns.physics_hz, frame_hz=ns.frame_hz, peer_timeout_s=ns.peer_timeout,
         esc_timeout_s=ns.esc_timeout, profile=ns.profile, vessel=ns.vessel, home=home,
         environment=env, seed=ns.seed, supply_v=ns.supply,
-        faults=tuple(parse_fault(f) for f in ns.fault), start=start, prespin=ns.prespin, moored=ns.moored,
+        faults=tuple(parse_fault(f) for f in ns.fault), start=start, prespin=ns.prespin,
+        moored=ns.moored,
         noise=noise, gps_hz=ns.gps_hz, state_hz=ns.state_hz, esc_hz=ns.esc_hz,
         log_dir=ns.log_dir, duration_s=ns.duration, status_interval_s=ns.status_interval)
 
