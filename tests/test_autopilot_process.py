@@ -367,3 +367,72 @@ def test_boat_started_off_the_frame_origin_reports_its_true_position_and_home(tm
         e, n, _ = pymap3d.geodetic2enu(pos.lat / 1e7, pos.lon / 1e7, HOME[2], *HOME)
         assert math.hypot(he - 4.0, hn + 3.0) < 0.05
         assert math.hypot(e - 4.0, n + 3.0) < 0.05
+
+
+def _port_free(port: int, kind: int) -> bool:
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def test_started_with_no_arguments_they_find_each_other_and_run_in_real_time(tmp_path):
+    """`roboboat-sitl` and `roboboat-autopilot` with no arguments, as ArduPilot SITL:
+    sim link on UDP 4560, GCS on TCP 5760 and UDP out to 127.0.0.1:14550, real time."""
+    if not (_port_free(4560, socket.SOCK_DGRAM) and _port_free(5760, socket.SOCK_STREAM)
+            and _port_free(14550, socket.SOCK_DGRAM)):
+        pytest.skip("a default port (4560/udp, 5760/tcp, 14550/udp) is in use here")
+    bindir = Path(sys.executable).parent
+    cmds = [[str(bindir / name)] if (bindir / name).exists() else [sys.executable, "-m", mod]
+            for name, mod in (("roboboat-sitl", "sitl.cli"),
+                              ("roboboat-autopilot", "autopilot.cli"))]
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 14550))  # where QGroundControl / MAVProxy listen
+    listener.settimeout(0.5)
+    procs = [subprocess.Popen(c, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL) for c in cmds]
+    try:
+        parser = mavutil.mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        udp_hb = None
+        deadline = time.monotonic() + 20.0
+        while udp_hb is None and time.monotonic() < deadline:
+            try:
+                data = listener.recv(65535)
+            except TimeoutError:
+                continue
+            udp_hb = next((m for m in parser.parse_buffer(data) or []
+                           if m.get_type() == "HEARTBEAT"), None)
+        assert udp_hb is not None, "no HEARTBEAT on UDP 14550"
+        assert udp_hb.type == M.MAV_TYPE_SURFACE_BOAT
+        assert udp_hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+        conn = mavutil.mavlink_connection("tcp:127.0.0.1:5760", source_system=255,
+                                          source_component=190)
+        try:
+            assert conn.wait_heartbeat(timeout=10) is not None
+            # the autopilot's clock is the simulator's: it runs at the wall clock's pace
+            first = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=10)
+            assert first is not None, "no position: the autopilot did not find the sitl"
+            w0 = time.monotonic()
+            time.sleep(3.0)
+            last = None  # the newest position queued meanwhile (streams: several Hz)
+            while (m := conn.recv_match(type="LOCAL_POSITION_NED", blocking=False)) is not None:
+                last = m
+            wall = time.monotonic() - w0
+            assert last is not None
+            rate = (last.time_boot_ms - first.time_boot_ms) / 1000.0 / wall
+            assert 0.8 < rate < 1.2, f"{rate:.2f} sim s per wall s"
+        finally:
+            conn.close()
+    finally:
+        listener.close()
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                assert p.wait(10) == 0
+            except subprocess.TimeoutExpired:
+                p.kill()
+                raise

@@ -154,12 +154,23 @@ def set_param(conn, name: str, value: float, mav_type: int = M.MAV_PARAM_TYPE_RE
     return conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2.0)
 
 
-@pytest.fixture(scope="module")
-def vehicle(tmp_path_factory):
-    with VehicleStub(tmp_path_factory.mktemp("params") / "params.toml", HOME) as v:
-        conn = v.connect()
-        yield v, conn
-        conn.close()
+@pytest.fixture(scope="module", params=["stub", "autopilot"])
+def vehicle(request, tmp_path_factory):
+    """The parameter protocol as the test stub hosts it and as the real
+    roboboat-autopilot process (with roboboat-sitl in lockstep) serves it."""
+    tmp = tmp_path_factory.mktemp(f"params_{request.param}")
+    if request.param == "stub":
+        with VehicleStub(tmp / "params.toml", HOME) as v:
+            conn = v.connect()
+            yield v, conn
+            conn.close()
+    else:
+        from tests.test_mission_protocol import RealVehicle
+
+        with RealVehicle(tmp) as v:
+            conn = v.connect()
+            yield v, conn
+            conn.close()
 
 
 def test_param_list_complete_constant_count_stable_indices_c_cast(vehicle):
@@ -238,3 +249,28 @@ def test_valid_set_persists_across_restart_of_the_vehicle_process(tmp_path):
         listing = fetch_list(conn2)
         assert listing[reply.param_index][0] == "THR_DISABLE"  # same index after restart
         conn2.close()
+
+
+def test_valid_set_persists_across_restart_of_the_real_autopilot(tmp_path):
+    """roboboat-autopilot --params-file: a set survives a restart, the list keeps its
+    order and count, and an out-of-range value sent before the restart never lands."""
+    from tests.test_autopilot_process import Stack
+
+    first = Stack(tmp_path, with_sitl=False).start()
+    try:
+        conn = first.conn
+        assert set_param(conn, "LOS_TLAT", 2.5).param_value == 2.5
+        assert set_param(conn, "THR_MAX_N", 99.0).param_value == 40.0  # refused, old kept
+        before = fetch_list(conn)
+    finally:
+        first.stop()
+    second = Stack(tmp_path, with_sitl=False).start()
+    try:
+        conn = second.conn
+        assert read_param(conn, "LOS_TLAT").param_value == 2.5
+        assert read_param(conn, "THR_MAX_N").param_value == 40.0
+        after = fetch_list(conn)
+        assert [after[i][0] for i in sorted(after)] == [before[i][0] for i in sorted(before)]
+        assert {k: v[1] for k, v in after.items()} == {k: v[1] for k, v in before.items()}
+    finally:
+        second.stop()
