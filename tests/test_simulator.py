@@ -97,16 +97,25 @@ def test_batch_simulator_equals_single_simulators(n):
     env = Environment(Flow(0.2, 45.0), Flow(3.0, 10.0), 15.0)
     base = np.array([[1500, 1500, 1700, 1700], [1300, 1700, 1300, 1700],
                      [1600, 1400, 1400, 1600], [1900, 1900, 1900, 1900]], dtype=float)
-    cmds = np.tile(base, (n // 4 + 1, 1))[:n]
+    rng = np.random.default_rng(n)
+    cmds = np.tile(base, (n // 4 + 1, 1))[:n] + rng.uniform(-50, 50, (n, 4))
+    start = np.zeros((n, 12))  # different poses and body velocities per boat
+    start[:, 0:2] = rng.uniform(-5, 5, (n, 2))
+    start[:, 5] = rng.uniform(-np.pi, np.pi, n)
+    start[:, 6:8] = rng.uniform(-0.5, 0.5, (n, 2))
+    start[:, 11] = rng.uniform(-0.2, 0.2, n)
     batch = Simulator(environment=env, n_boats=n, seeds=np.arange(10, 10 + n))
+    batch.X[:, :12] += start
     for _ in range(300):
         batch.step(cmds, 2)
-    for i in range(4):
+    for i in range(n):  # every boat of the batch against its own single-boat run
         one = Simulator(environment=env, seeds=10 + i)
+        one.X[0, :12] += start[i]
         for _ in range(300):
             one.step(cmds[i], 2)
         np.testing.assert_array_equal(one.X[0], batch.X[i])
         np.testing.assert_array_equal(one.supply[0], batch.supply[i])
+        np.testing.assert_array_equal(one.thrust_n[0], batch.thrust_n[i])
 
 
 def test_constant_current_and_wind_reach_the_hull_with_their_directions():
@@ -126,3 +135,29 @@ def test_leaving_the_fit_box_is_an_event_with_the_state_named():
     assert "left_fit_box" in kinds
     assert "theta=" in next(e.detail for e in sim.events if e.kind == "left_fit_box")
     assert np.all(np.isfinite(sim.X))
+
+
+def test_slowly_varying_current_swings_the_drift_with_it():
+    """Current 0.3 +- 0.1 m/s, direction 0 +- 30 deg over a 120 s period: the free hull's
+    drift follows (lagging by its drag time constant), so over one period its direction
+    swings by most of the +-30 deg and its mean speed is the current's mean; a constant
+    current gives a drift of constant direction whose speed only creeps up toward the
+    current's (quadratic drag: slow at small relative speed)."""
+    def drift(flow: Flow) -> tuple[np.ndarray, np.ndarray]:
+        sim = Simulator(environment=Environment(current=flow))
+        sim.step(None, 200 * 60)  # spin-up of the drift
+        ang, spd = [], []
+        for _ in range(120):
+            sim.step(None, 200)
+            vx, vy = sim.inertial_velocity()[0][:2]
+            ang.append(np.degrees(np.arctan2(vy, vx)))
+            spd.append(np.hypot(vx, vy))
+        return np.array(ang), np.array(spd)
+
+    ang, spd = drift(Flow(0.3, 0.0, 0.1, 30.0, 120.0))
+    assert 40.0 < np.ptp(ang) < 60.0
+    assert np.max(np.abs(ang)) < 30.0 + 1.0
+    assert np.mean(spd) == pytest.approx(0.3, rel=0.15)
+    ang0, spd0 = drift(Flow(0.3, 0.0))
+    assert np.ptp(ang0) < 0.5
+    assert np.all(np.diff(spd0) >= 0.0) and spd0[-1] < 0.3
