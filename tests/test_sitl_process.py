@@ -462,3 +462,32 @@ def test_gps_error_starts_at_0_and_wanders_with_the_configured_sigma():
         err_n.append((g.lat_deg - 46.45) * 111_150.0)  # m per deg of latitude here
     assert abs(err_n[0]) < 1e-6
     assert 0.4 <= np.std(err_n[100:]) <= 0.6
+
+
+def test_sensor_streams_run_at_their_rates_in_sim_time(lockstep_runs):
+    """One HIL_SENSOR and ODOMETRY per 10 ms frame; HIL_GPS 5 Hz, HIL_STATE_QUATERNION
+    25 Hz, ESC telemetry 20 Hz, all counted on simulator time (3 s lockstep run)."""
+    _, frames = lockstep_runs["a"]
+    span_s = (frames[-1].time_usec - frames[0].time_usec) * 1e-6
+    assert span_s == pytest.approx(2.99, abs=1e-9)
+    for kind, hz in (("HIL_SENSOR", 100), ("ODOMETRY", 100), ("HIL_GPS", 5),
+                     ("HIL_STATE_QUATERNION", 25), ("ESC_TELEMETRY_1_TO_4", 20)):
+        n = sum(kind in f.msgs for f in frames)
+        assert abs(n - hz * span_s) <= 1.0, (kind, n)
+
+
+def test_imu_and_compass_noise_have_the_configured_sigma():
+    """At rest the IMU reads gravity's specific force, zero rates and the home field, plus
+    white noise of exactly the configured 1-sigma (assumed MPU-class values)."""
+    sim = Simulator(dt_s=0.005)
+    noise = SensorNoise(accel_mps2=0.05, gyro_radps=0.004, mag_gauss=0.002)
+    sensors = SensorSuite(noise, Home(), seed=9)
+    truth = sample_truth(sim, 0)
+    samples = [sensors.imu(truth) for _ in range(4000)]
+    for name, sigma in (("accel_frd_mps2", 0.05), ("gyro_frd_radps", 0.004),
+                        ("mag_frd_gauss", 0.002)):
+        x = np.array([getattr(s, name) for s in samples])
+        clean = getattr(SensorSuite(SensorNoise.none(), Home(), seed=0).imu(truth), name)
+        np.testing.assert_allclose(np.std(x, axis=0), sigma, rtol=0.06, err_msg=name)
+        np.testing.assert_allclose(np.mean(x, axis=0), clean, atol=4 * sigma / 60, err_msg=name)
+    assert samples[0].accel_frd_mps2[2] == pytest.approx(-9.81, abs=0.3)  # FRD: up is -z
