@@ -37,7 +37,7 @@ from rehearsal.runlog import IDX, RunLog
 from rehearsal.scenario import Scenario, ScenarioError, load_scenario
 from sitl.frames import body_velocity_for, planar_truth
 from sitl.simulator import Event, Simulator
-from sitl.vessel import load_vessel
+from sitl.vessel import Vessel, load_vessel
 
 log = logging.getLogger("roboboat.offline")
 
@@ -98,12 +98,13 @@ def retimed_scenario(scn: Scenario, model, voltage_v: float,
 def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
                 profile: str = "thesis", duration_s: float | None = None,
                 progress: bool = False, retime_reference: bool = False,
-                hold_s: float = 0.0) -> RunResult:
+                hold_s: float = 0.0, vessel: Vessel | None = None) -> RunResult:
     """One closed-loop run; `duration_s` may shorten it (tests), never lengthen it.
 
     hold_s [s]: keep running after the reference ends, station-keeping at its end point
     and heading (the reference holds both), so what the loop does once saturation is
     over can be watched (windup shows as overshoot, a limit cycle as thrust ringing).
+    vessel: the simulated hull instead of the packaged one in `profile` (what-if runs).
 
     retime_reference: first slow an infeasible reference down along its path until its
     feedforward wrench fits 90 % of the envelope (metrics then carry "retimed")."""
@@ -113,7 +114,8 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     retimed = None
     if retime_reference:
         scn, retimed = retimed_scenario(scn, model, voltage)
-    sim = Simulator(load_vessel(profile=profile), scn.environment, seeds=seed,
+    hull = vessel if vessel is not None else load_vessel(profile=profile)
+    sim = Simulator(hull, scn.environment, seeds=seed,
                     dt_s=1.0 / PHYSICS_HZ, ideal_actuators=ideal,
                     fixed_voltage_v=scn.supply_voltage_v)
     x0, y0, psi0, u0, v0, r0 = initial_pose(scn)
@@ -193,7 +195,7 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     metrics["fit_box_excursions"] = int(sim.fit_excursions[0])
     metrics["capsized"] = bool(sim.capsized[0])
     metrics["failed_thrusters_detected"] = sorted(i + 1 for i in monitor.failed)
-    metrics["vessel_profile"] = profile
+    metrics["vessel_profile"] = hull.profile
     if retimed is not None:
         metrics["retimed"] = retimed.as_dict()
     metrics["supply_voltage_v"] = scn.supply_voltage_v

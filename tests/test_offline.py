@@ -16,6 +16,7 @@ from rehearsal.offline import feasibility_of, main, run_offline
 from rehearsal.scenario import ScenarioError, load_scenario
 from rehearsal.thesis_table import format_table
 from sitl.environment import Environment
+from sitl.vessel import load_vessel
 
 THESIS_DIR = Path(__file__).resolve().parents[1] / "missions" / "thesis"
 
@@ -211,6 +212,12 @@ def test_ideal_runs_reproduce_or_explain_the_thesis_rows():
         if m["capsized"]:
             assert n == 2
             assert m["tau_xy_n"]["max"] * 0.40 > 252.0 * 1.0
+            # the cause, shown by the counterfactual: thrust applied at G's height (the
+            # thesis's model apparently has no thrust-line offset) does not capsize
+            at_g = load_vessel(profile="thesis").with_values(Lzt_m=0.0)
+            m_g = run_offline(s, ideal=True, vessel=at_g).metrics
+            assert not m_g["capsized"] and m_g["sim_time_s"] == pytest.approx(70.0)
+            assert m_g["e_xy_m"]["mean"] < s.thesis["mean_e_xy_m"]
             continue
         mean, thesis = m["e_xy_m"]["mean"], s.thesis["mean_e_xy_m"]
         if not 0.5 * thesis <= mean <= 2.0 * thesis:
