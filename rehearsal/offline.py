@@ -108,6 +108,8 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
 
     retime_reference: first slow an infeasible reference down along its path until its
     feedforward wrench fits 90 % of the envelope (metrics then carry "retimed")."""
+    if not (math.isfinite(hold_s) and hold_s >= 0.0):
+        raise ValueError(f"hold_s {hold_s}: must be a finite number of seconds >= 0")
     seed = scn.seed if seed is None else seed
     model = load_vehicle_model()
     voltage = scn.supply_voltage_v if scn.supply_voltage_v is not None else 14.8
@@ -133,8 +135,6 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     monitor = EscMonitor()
     statustext: list[tuple[float, str]] = []
 
-    if not (math.isfinite(hold_s) and hold_s >= 0.0):
-        raise ValueError(f"hold_s {hold_s}: must be a finite number of seconds >= 0")
     duration = scn.duration_s if duration_s is None else min(duration_s, scn.duration_s)
     duration += hold_s
     n_ctrl = round(duration * CONTROL_HZ)
@@ -229,6 +229,17 @@ def write_outputs(res: RunResult, out: Path, figures: bool = True) -> None:
     (out / "report.md").write_text("".join(text))
 
 
+def _seconds(text: str) -> float:
+    """argparse type: a finite, non-negative number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number >= 0")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="roboboat-offline", description=__doc__.splitlines()[0])
     ap.add_argument("scenario", help="scenario TOML (e.g. missions/thesis/sim1.toml)")
@@ -239,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="thesis", choices=("thesis", "realistic"),
                     help="vessel profile (default thesis)")
     ap.add_argument("--duration", type=float, default=None, help="stop early [s]")
-    ap.add_argument("--hold", type=float, default=0.0, metavar="S",
+    ap.add_argument("--hold", type=_seconds, default=0.0, metavar="S",
                     help="run S seconds past the reference's end, holding its end point")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--retime", action="store_true",
@@ -251,9 +262,6 @@ def main(argv: list[str] | None = None) -> int:
         scn = load_scenario(args.scenario)
     except ScenarioError as exc:
         print(f"roboboat-offline: {exc}", file=sys.stderr)
-        return 2
-    if not (math.isfinite(args.hold) and args.hold >= 0.0):
-        print(f"roboboat-offline: --hold {args.hold}: must be >= 0 s", file=sys.stderr)
         return 2
     res = run_offline(scn, ideal=args.ideal_actuators, seed=args.seed, profile=args.profile,
                       duration_s=args.duration, progress=sys.stderr.isatty(),

@@ -25,6 +25,17 @@ def scenario(n: int):
     return load_scenario(THESIS_DIR / f"sim{n}.toml")
 
 
+@pytest.mark.parametrize("value", ["-1", "nan", "soon"])
+def test_offline_cli_refuses_a_bad_hold_naming_the_option(value, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([str(THESIS_DIR / "sim8.toml"), "--out", str(tmp_path), "--hold", value])
+    assert exc.value.code == 2
+    assert f"--hold: '{value}'" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"hold_s -1\.0"):
+        run_offline(scenario(8), hold_s=-1.0)
+    assert not (tmp_path / "metrics.json").exists()
+
+
 def test_offline_cli_writes_metrics_figures_and_the_thesis_row(tmp_path):
     out = tmp_path / "sim8"
     assert main([str(THESIS_DIR / "sim8.toml"), "--out", str(out), "--duration", "8"]) == 0
