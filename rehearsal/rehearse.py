@@ -128,9 +128,10 @@ def sitl_args(mission: Mission, seed: int, duration_s: float | None,
     does (on the reference, moving with it, thrusters pre-spun). Real time: the clock runs
     while the mission is uploaded, so the boat waits moored at the start pose, at rest,
     and is cast off when the autopilot arms (the first seconds then differ from the
-    offline runner's: the hull starts from rest and the ESCs from neutral)."""
+    offline runner's: the hull starts from rest and the ESCs from neutral). A real-time
+    sitl gets no --duration: its clock started before arming, the rehearsal ends the run."""
     args = ["--seed", str(seed), "--profile", "thesis"]
-    if duration_s is not None:
+    if duration_s is not None and not realtime:
         args += ["--duration", repr(duration_s)]
     if mission.trajectory is not None:
         scn = mission.scenario or SimpleNamespace(trajectory=mission.trajectory,
@@ -381,8 +382,7 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
             speed if realtime else 1.0))
     unsupported: list[str] = []
     with ProcessGroup() as group:
-        argv = sitl_args(mission, seed, None if realtime else sitl_stop_s, realtime) + list(
-            extra_sitl_args or [])
+        argv = sitl_args(mission, seed, sitl_stop_s, realtime) + list(extra_sitl_args or [])
         stack = start_stack(group, log_dir, argv, realtime=realtime, speed=speed)
         link = connect_gcs(stack)
         try:
