@@ -27,6 +27,10 @@ from typing import Any
 import pytest
 
 os.environ["MAVLINK20"] = "1"
+# One numba thread count for the whole session, fixed before anything imports numba:
+# sitl.cli sets 1 for its process, and numba refuses a different value once its pool
+# runs, so a test session importing sitl.cli must agree whatever the test order.
+os.environ["NUMBA_NUM_THREADS"] = "1"
 from pymavlink import mavutil
 
 from tests.ftp_vehicle_stub import FtpStub

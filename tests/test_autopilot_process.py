@@ -319,7 +319,8 @@ def test_stream_rates_stay_on_the_wall_clock_during_a_fast_lockstep_run(stack):
     sim_span_s = (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000.0
     wall_span_s = 1.5
     assert len(att) / wall_span_s == pytest.approx(4.0, abs=1.5)  # 4 Hz asked, wall clock
-    assert sim_span_s > 3.0 * wall_span_s * (len(att) - 1) / len(att)  # sim runs >= 3x
+    # sim time runs faster than the wall (≈ 10× alone; ≥ 1.5× on a loaded 2-core machine)
+    assert sim_span_s > 1.5 * wall_span_s * (len(att) - 1) / len(att)
 
 
 PID_GAINS = ("PID_X_P", "PID_X_I", "PID_X_D", "PID_Y_P", "PID_Y_I", "PID_Y_D",

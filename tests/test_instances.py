@@ -51,9 +51,7 @@ def test_instance_n_moves_every_autopilot_port_by_10n_and_explicit_ports_win():
         endpoints(autopilot_parser().parse_args(["--instance", "255"]))
 
 
-def test_instance_n_moves_the_sitl_port_and_an_explicit_port_wins(monkeypatch):
-    # sitl.cli sets NUMBA_NUM_THREADS when imported; keep it out of later tests' numba
-    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+def test_instance_n_moves_the_sitl_port_and_an_explicit_port_wins():
     from sitl.cli import build_parser as sitl_parser
 
     def opts(*argv: str):

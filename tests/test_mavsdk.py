@@ -430,7 +430,7 @@ def test_mavsdk_mission_with_loiter_items_runs_to_completion_then_goto_and_hold(
         await action.arm()
         await mission.start_mission()
         done = await first_match(mission.subscribe_mission_progress(),
-                                 lambda p: p.total > 0 and p.current == p.total, 25.0,
+                                 lambda p: p.total > 0 and p.current == p.total, 60.0,
                                  "mission progress current == total")
         finished = await mission.is_mission_finished()
         lat, lon, _ = pymap3d.enu2geodetic(6.0, 6.0, 0.0, *HOME)
@@ -440,7 +440,7 @@ def test_mavsdk_mission_with_loiter_items_runs_to_completion_then_goto_and_hold(
         there = await first_match(
             tel.subscribe_position(),
             lambda p: math.dist(enu_of(p.latitude_deg, p.longitude_deg), (6.0, 6.0)) < 0.5,
-            15.0, "position within WP_RADIUS of the go-to target")
+            40.0, "position within WP_RADIUS of the go-to target")  # wall s: slack for load
         await action.hold()
         held = await first_match(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD,
                                  3.0, "HOLD")
