@@ -1,8 +1,8 @@
 """roboboat-rehearse: the thesis scenarios through real sitl + autopilot processes over
 MAVLink match the in-process reference (rehearsal.offline.run_offline), run
 deterministically in lockstep, survive a thruster failure, and a killed autopilot
-leaves the simulator's ESCs neutral (docs/rehearsal.md). The nine thesis scenarios run
-at full length (≈ 4 min on 2 cores); the other checks are shortened with --duration."""
+leaves the simulator's ESCs neutral (docs/rehearsal.md). The full-length thesis runs
+are in test_rehearse_thesis.py; the checks here are shortened with --duration."""
 
 from __future__ import annotations
 
@@ -22,59 +22,15 @@ from rehearsal.mission import load_mission, sitl_args
 from rehearsal.offline import run_offline
 from rehearsal.processes import ProcessGroup
 from rehearsal.rehearse import rehearse
-from rehearsal.report import FIGURES
 from rehearsal.runlog import RunLog
 from rehearsal.scenario import load_scenario
 from rehearsal.stack import connect_gcs, start_stack
 from tests.mavlink_vehicle_stub import REPO
+from tests.rehearse_checks import THESIS, assert_figures, assert_matches_offline
 
 pytestmark = pytest.mark.process  # starts processes (tests/conftest.py)
 
-THESIS = REPO / "missions" / "thesis"
 SHORT_S = 10.0
-def within(rehearsed: float, offline: float, rel: float, floor: float) -> bool:
-    return abs(rehearsed - offline) <= max(rel * abs(offline), floor)
-
-
-def assert_matches_offline(m: dict, ref: dict) -> None:
-    """docs/rehearsal.md#tolerances: mean and max e_xy within 5 % or 5 mm; mean
-    |e_psi| within 5 % or 0.05 deg."""
-    for key in ("mean", "max"):
-        assert within(m["e_xy_m"][key], ref["e_xy_m"][key], 0.05, 0.005), (
-            f"e_xy {key}: rehearsal {m['e_xy_m'][key]:.4f} m vs offline "
-            f"{ref['e_xy_m'][key]:.4f} m")
-    assert within(m["e_psi_deg"]["mean"], ref["e_psi_deg"]["mean"], 0.05, 0.05), (
-        f"mean |e_psi|: rehearsal {m['e_psi_deg']['mean']:.3f} deg vs offline "
-        f"{ref['e_psi_deg']['mean']:.3f} deg")
-    assert m["samples"] == ref["samples"]
-
-
-def _assert_figures(folder: Path) -> None:
-    for name in FIGURES:
-        data = (folder / name).read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
-
-
-@pytest.mark.parametrize("sim", [f"sim{k}" for k in (1, 2, 3, 4, 6, 7, 8, 9)])
-def test_thesis_scenario_full_length_through_mavlink_matches_offline(sim, tmp_path):
-    """Each thesis scenario, whole track, real T200 emulation, truth feedback:
-    the rehearsal's mean/max e_xy within 5 % (or 5 mm) and mean |e_psi| within 5 % (or
-    0.05 deg) of the offline runner's (sim 5 has its own test below). Rows 1, 2, 3, 8
-    and 9 saturate the thrusters, so saturated stretches are compared too."""
-    path = THESIS / f"{sim}.toml"
-    figures = sim == "sim4"  # one run writes the offline runner's figures, checked below
-    res = rehearse(path, tmp_path / sim, figures=figures)
-    ref = run_offline(load_scenario(path)).metrics
-    assert res.metrics["sim_time_s"] == pytest.approx(ref["sim_time_s"], abs=1e-9)
-    assert res.metrics["sim_time_s"] == pytest.approx(res.mission.duration_s, abs=0.011)
-    assert_matches_offline(res.metrics, ref)
-    assert res.metrics["thrust_saturated_fraction"] == pytest.approx(
-        ref["thrust_saturated_fraction"], abs=0.01)
-    assert res.exit_codes == {"roboboat-sitl": 0, "roboboat-autopilot": 0}
-    if figures:
-        _assert_figures(tmp_path / sim)
-
-
 def test_mavlink_path_matches_offline_with_the_same_loop(tmp_path):
     """sim 7 (start 0.27 m off the circle) with the disturbance observer off on both
     sides: what the autopilot implements today, so the link itself is what is tested."""
@@ -101,22 +57,6 @@ def test_two_lockstep_runs_with_one_seed_are_identical(tmp_path):
         str(tmp_path / "b" / "log.csv"))
     assert la.n == lb.n == 500
     np.testing.assert_array_equal(la.data[:la.n], lb.data[:lb.n])
-
-
-def test_sim5_thruster_1_dies_and_the_autopilot_finds_out_from_esc_telemetry(tmp_path):
-    """The whole 300 s ellipse: thruster 1 dies in the simulator at t = 0.5 s, the
-    autopilot learns it from ESC telemetry alone, and three thrusters finish the track
-    as the offline reference does."""
-    res = rehearse(THESIS / "sim5.toml", tmp_path / "sim5", figures=False)
-    m = res.metrics
-    assert m["failed_thrusters_detected"] == [1]
-    t_fail = [t for t, text in res.statustext if text.startswith("thruster 1 failed")]
-    assert t_fail and t_fail[0] <= 1.0, "declared failed within 1 s of sim time"
-    assert np.max(np.abs(res.log.col("f1_n"))) < 0.01, "the dead thruster gives no thrust"
-    assert m["sim_time_s"] == pytest.approx(300.0, abs=0.011), "the ellipse is finished"
-    assert m["e_xy_m"]["max"] < 0.15, "three thrusters keep the boat on the ellipse"
-    ref = run_offline(load_scenario(THESIS / "sim5.toml")).metrics
-    assert_matches_offline(m, ref)
 
 
 def _log_time(line: str) -> float:
@@ -207,4 +147,4 @@ def test_bare_track_file_in_real_time_at_speed_5_with_figures(tmp_path):
     assert 3.0 < m["realtime_factor"] <= 5.2
     assert m["e_xy_m"]["max"] < 0.10
     assert res.exit_codes == {"roboboat-sitl": 0, "roboboat-autopilot": 0}
-    _assert_figures(tmp_path / "rt")
+    assert_figures(tmp_path / "rt")
