@@ -22,6 +22,9 @@ PWM_MIN_US = NEUTRAL_PWM_US - PWM_HALF_RANGE_US
 PWM_MAX_US = NEUTRAL_PWM_US + PWM_HALF_RANGE_US
 #: Number of thrusters; controls[0..3] are thrusters 1..4 (thesis order).
 N_THRUSTERS = 4
+#: Where thruster 1..4 sits on the hull (docs/model.md#thrusters): what reports and
+#: figures call them.
+THRUSTER_POSITIONS = ("fore-starboard", "fore-port", "aft-starboard", "aft-port")
 #: HIL_ACTUATOR_CONTROLS.mode bit that says the outputs are live (MAV_MODE_FLAG_SAFETY_ARMED):
 #: the autopilot is armed, or a DO_MOTOR_TEST is spinning a thruster while it is disarmed
 #: (the ESCs take pulses either way; without the bit the sitl holds every thruster at

@@ -15,7 +15,6 @@ against, and the fastest way to try gains.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import sys
@@ -39,10 +38,12 @@ from autopilot.vehicle.vehicle import Vehicle
 from links.gcs import Mode
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import initial_pose
-from rehearsal.report import navigation_lines, row_table, summary_line, write_figures
+from rehearsal.report import summary_line
+from rehearsal.report_folder import event_rows, vehicle_event_rows, write_folder
 from rehearsal.runlog import IDX, RunLog
 from rehearsal.scenario import Scenario, ScenarioError, autopilot_params, load_scenario
 from rehearsal.sensor_frames import SensorFrames
+from sitl.conditions import run_conditions
 from sitl.frames import planar_truth
 from sitl.sensor_faults import GpsFault
 from sitl.sensor_profiles import SensorProfile, load_sensor_profile
@@ -69,6 +70,7 @@ class RunResult:
     feasibility: Feasibility
     events: list[Event] = field(default_factory=list)
     statustext: list[tuple[float, str]] = field(default_factory=list)
+    vehicle_events: list[dict] = field(default_factory=list)  # events.json rows
 
 
 def envelope_config(model, voltage_v: float) -> AllocationConfig:
@@ -244,34 +246,25 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     metrics["supply_voltage_v"] = scn.supply_voltage_v
     metrics["hold_s"] = hold_s
     metrics |= navigation_metrics(runlog, sensors)
-    statustext = [(e.t_s, e.text) for e in vehicle.take_events() if isinstance(e, StatusText)]
-    return RunResult(scn, ideal, seed, metrics, runlog, feas, list(sim.events), statustext)
+    metrics["conditions"] = run_conditions(
+        scn.environment, supply_v=scn.supply_voltage_v, vessel_profile=hull.profile,
+        sensors=sensors.name if sensors is not None else None, seed=seed,
+        faults=[(i + 1, "dead", None, scn.fail_at_s) for i in scn.failed_thrusters])
+    taken = vehicle.take_events()
+    statustext = [(e.t_s, e.text) for e in taken if isinstance(e, StatusText)]
+    return RunResult(scn, ideal, seed, metrics, runlog, feas, list(sim.events), statustext,
+                     vehicle_event_rows(taken))
 
 
 def write_outputs(res: RunResult, out: Path, figures: bool = True) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
-    res.log.save_csv(str(out / "log.csv"))
-    events = [{"t_s": e.t_s, "kind": e.kind, "detail": e.detail} for e in res.events]
-    events += [{"t_s": t, "kind": "statustext", "detail": m} for t, m in res.statustext]
-    (out / "events.json").write_text(json.dumps(events, indent=1) + "\n")
-    title = f"{res.scenario.name} ({'ideal' if res.ideal else 'T200'})"
-    if figures:
-        write_figures(res.log, out, title)
-    m = res.metrics
-    f = m["feasibility"]
-    text = [f"# {title}\n", f"{res.scenario.description}\n",
-            row_table(res.scenario.name, m, res.scenario.thesis),
-            f"\nseed {res.seed}; {m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.1f} s "
-            f"({m['realtime_factor']:.0f}x real time); thrust saturated "
-            f"{m['thrust_saturated_fraction'] * 100:.1f} % of the time; energy "
-            f"{m['energy_wh']:.2f} Wh.\n",
-            f"\nReference feasibility (feedforward wrench vs the thrust envelope): peak "
-            f"{f['peak_envelope_fraction'] * 100:.0f} % at t = {f['peak_time_s']} s; "
-            f"over 100 % for {f['time_over_100pct_fraction'] * 100:.1f} % of the track"
-            + (f" (spans {f['spans_over_100pct_s']})" if f["spans_over_100pct_s"] else "")
-            + ".\n", navigation_lines(m)]
-    (out / "report.md").write_text("".join(text))
+    """The report folder (rehearsal.report_folder), as roboboat-rehearse writes it."""
+    sim_rows = [{"t_s": e.t_s, "kind": e.kind, "detail": e.detail} for e in res.events]
+    events = event_rows(sim_rows, res.vehicle_events, statustext=res.statustext)
+    write_folder(out, name=res.scenario.name,
+                 title=f"{res.scenario.name} ({'ideal' if res.ideal else 'T200'})",
+                 description=res.scenario.description, metrics=res.metrics, runlog=res.log,
+                 events=events, plan_s=res.scenario.trajectory.duration_s,
+                 thesis=res.scenario.thesis, feasibility=res.feasibility, figures=figures)
 
 
 def _seconds(text: str) -> float:

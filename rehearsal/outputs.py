@@ -7,9 +7,7 @@ a run that fails at start-up is reported without that wait."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -19,8 +17,8 @@ from gcs_scripts.monitor import MonitorResult
 from rehearsal.merge import CONTROL_HZ, failed_thrusters, read_events, read_json
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import Mission
-from rehearsal.offline import RunResult, feasibility_of, write_outputs
-from rehearsal.report import navigation_lines, row_table, write_figures
+from rehearsal.offline import feasibility_of
+from rehearsal.report_folder import event_rows, write_folder
 from rehearsal.runlog import RunLog
 from rehearsal.scenario import Scenario
 from sitl.sensor_profiles import SensorProfile
@@ -58,6 +56,7 @@ def rehearsal_metrics(mission: Mission, runlog: RunLog, *, seed: int, wall_s: fl
     m["failed_thrusters_detected"] = failed_thrusters(
         read_events(log_dir / "autopilot" / "events.jsonl"))
     m["vessel_profile"] = summary.get("vessel_profile")
+    m["conditions"] = summary.get("conditions")
     scn = mission.scenario
     m["supply_voltage_v"] = scn.supply_voltage_v if scn is not None else None
     m |= navigation_metrics(runlog, sensors)
@@ -68,28 +67,23 @@ def rehearsal_metrics(mission: Mission, runlog: RunLog, *, seed: int, wall_s: fl
     return m
 
 
+def rehearsal_events(log_dir: Path, statustext: list[tuple[float, str]]) -> list[dict]:
+    """events.json: the sitl's events, the autopilot's (events.jsonl: thruster failures,
+    failsafes, ...) and its messages, every field kept, sorted by time."""
+    return event_rows(read_json(log_dir / "sitl" / "events.json", []),
+                      read_events(log_dir / "autopilot" / "events.jsonl"),
+                      statustext=statustext)
+
+
 def write_report(out: Path, mission: Mission, metrics: dict, runlog: RunLog,
                  statustext: list[tuple[float, str]], feasibility: Feasibility | None,
                  figures: bool) -> None:
-    """Scenario: exactly what offline.write_outputs writes; track / waypoints: the same
-    files without the parts that need a scenario (thesis numbers, feasibility)."""
-    sim_events = read_json(out / "logs" / "sitl" / "events.json", [])
-    events = [SimpleNamespace(t_s=e.get("t_s"), kind=e.get("kind"), detail=e.get("detail"))
-              for e in sim_events]
+    """The report folder, by the offline runner's writer (rehearsal.report_folder); a
+    track or waypoint mission has no thesis row, and a waypoint mission no feasibility."""
     scn = mission.scenario
-    if scn is not None and feasibility is not None:
-        write_outputs(RunResult(scn, False, metrics["seed"], metrics, runlog, feasibility,
-                                events, statustext), out, figures=figures)
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    runlog.save_csv(str(out / "log.csv"))
-    rows = [{"t_s": e.t_s, "kind": e.kind, "detail": e.detail} for e in events]
-    rows += [{"t_s": t, "kind": "statustext", "detail": text} for t, text in statustext]
-    (out / "events.json").write_text(json.dumps(rows, indent=1) + "\n")
-    title = f"{mission.name} (T200, MAVLink rehearsal)"
-    if figures:
-        write_figures(runlog, out, title)
-    (out / "report.md").write_text(f"# {title}\n\n{mission.path}\n\n"
-                                   + row_table(mission.name, metrics, None)
-                                   + navigation_lines(metrics))
+    write_folder(out, name=mission.name, title=f"{mission.name} (T200, MAVLink rehearsal)",
+                 description=scn.description if scn is not None else str(mission.path),
+                 metrics=metrics, runlog=runlog,
+                 events=rehearsal_events(out / "logs", statustext),
+                 plan_s=mission.duration_s, thesis=scn.thesis if scn is not None else None,
+                 feasibility=feasibility, figures=figures)

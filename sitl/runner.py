@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from links.sim import N_THRUSTERS, NEUTRAL_PWM_US
+from sitl.conditions import run_conditions
 from sitl.options import SitlOptions
 from sitl.sensor_faults import GpsFaultSchedule
 from sitl.sensors import SensorSuite, sample_truth
@@ -390,6 +391,11 @@ class SitlRunner:
             "step_lateness": stats, "final_pwm_us": self.pwm.tolist(),
             "fit_box_excursions": int(self.sim.fit_excursions[0]),
             "capsized": bool(self.sim.capsized[0]),
+            "conditions": run_conditions(
+                self.opt.environment, supply_v=self.opt.supply_v,
+                vessel_profile=self.sim.vessel.profile, sensors=self.opt.sensors,
+                seed=self.opt.seed,
+                faults=[(f.thruster, f.mode, f.value, f.at_s) for f in self.opt.faults]),
         }
 
 
