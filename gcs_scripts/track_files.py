@@ -88,3 +88,15 @@ def track_text_for(path: Path | str) -> str:
     source = f"{path} (track {track_path.name})"
     track_from_table(parse_toml(text, source, TrackFileError), source)
     return text
+
+
+def retimed_track_text(text: str, time_map_table: Mapping[str, list[float]],
+                       source: str) -> str:
+    """A track file's text with its re-timed traversal added as a [time_map] table
+    (autopilot.planning.retiming.TimeMap.as_table): the same path, flown slower where
+    the thrust runs out. Validated as the vehicle will read it."""
+    table = parse_toml(text, source, TrackFileError)
+    table["time_map"] = dict(time_map_table)
+    out = dump_track_toml(table)
+    track_from_table(parse_toml(out, source, TrackFileError), source)
+    return out

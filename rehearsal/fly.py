@@ -74,7 +74,9 @@ def upload(link: Link, mission: Mission) -> None:
     if mission.kind == "waypoints":
         upload_items(link, read_mission_file(mission.path))
     else:
-        link.ftp_put(track_text_for(mission.path).encode("utf-8"), ACTIVE_TRACK_PATH)
+        text = mission.track_text if mission.track_text is not None else track_text_for(
+            mission.path)
+        link.ftp_put(text.encode("utf-8"), ACTIVE_TRACK_PATH)
 
 
 def fly(link: Link, stack: Stack, mission: Mission, *, duration_s: float | None,

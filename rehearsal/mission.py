@@ -57,6 +57,7 @@ class Mission:
     scenario: Scenario | None = None
     trajectory: Trajectory | None = None  # scenario / track: the reference flown
     seed: int = 0
+    track_text: str | None = None  # the track file uploaded, when not made from `path`
 
     @property
     def duration_s(self) -> float | None:

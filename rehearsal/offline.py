@@ -313,6 +313,10 @@ def main(argv: list[str] | None = None) -> int:
     res = run_offline(scn, ideal=args.ideal_actuators, seed=args.seed, profile=args.profile,
                       duration_s=args.duration, progress=sys.stderr.isatty(),
                       retime_reference=args.retime, hold_s=args.hold, sensors=sensors)
+    if args.retime and "retimed" in res.metrics:
+        from rehearsal.retime import as_given  # it runs this module's loop
+
+        res.metrics["retimed"]["as_given"] = as_given(scn, res.seed, sensors)
     out = Path(args.out)
     write_outputs(res, out, figures=not args.no_figures)
     print(summary_line(scn.name, res.metrics, out))

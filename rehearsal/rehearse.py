@@ -1,7 +1,7 @@
 """`roboboat-rehearse`: fly a mission end to end through MAVLink, as in the field.
 
     roboboat-rehearse MISSION --out DIR [--realtime] [--speed N] [--seed S] [--duration S]
-                      [--instance N]
+                      [--instance N] [--retime]
     roboboat-rehearse FLEET.toml --out DIR [--realtime] [--speed N] ...
 
 Starts roboboat-sitl (lockstep by default) and roboboat-autopilot, uploads MISSION as a
@@ -57,8 +57,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
              speed: float = 1.0, seed: int | None = None, duration_s: float | None = None,
              progress: bool = False, timeout_s: float | None = None,
              figures: bool = True, extra_sitl_args: list[str] | None = None,
-             instance: int | None = None, sensors: str | None = None
-             ) -> RehearsalResult:
+             instance: int | None = None, sensors: str | None = None,
+             retime: bool = False) -> RehearsalResult:
     """Run MISSION through both processes and write the report folder `out`.
 
     extra_sitl_args are appended to the simulator's command line (they win over what the
@@ -67,8 +67,15 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
     sensors: the sensor profile (sitl/data/sensors.toml) the boat flies on, through its
     EKF; by default thesis scenarios fly on truth (the reproduction), everything else on
     rehearsal.mission.DEFAULT_SENSORS.
+    retime: fly the reference slowed along its path to fit the thrust envelope, uploaded
+    as a track file (rehearsal.retime); the report says what it cost and gained.
     """
     mission = load_mission(mission_path)
+    given, retimed = mission, None
+    if retime:
+        from rehearsal.retime import retimed_mission  # the retimer: scipy, ≈ 1 s
+
+        mission, retimed = retimed_mission(mission)
     sensor_name = sensors_for(mission, sensors)
     profile = load_sensor_profile(sensor_name, CONTROL_HZ) if sensor_name else None
     seed = mission.seed if seed is None else seed
@@ -119,6 +126,13 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                                     exit_codes=exit_codes, flight=mon,
                                     params_unknown=flight.params_unknown, sensors=profile)
         metrics["rehearsal"] |= {"instance": instance, "sysid": sysid}
+        if retimed is not None:
+            from rehearsal.retime import RETIMED_TRACK_FILE, as_given
+
+            metrics["retimed"] = retimed.as_dict()
+            if given.scenario is not None:
+                metrics["retimed"]["as_given"] = as_given(given.scenario, seed, profile)
+            (folder / RETIMED_TRACK_FILE).write_text(mission.track_text or "")
         write_report(folder, mission, metrics, runlog, statustext, feasibility, figures)
     return RehearsalResult(mission, metrics, runlog, mon, exit_codes, statustext)
 
@@ -145,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sim", default="", metavar="ARGS",
                     help="extra roboboat-sitl options, quoted, e.g. "
                          "--sim '--current 0.2,45 --wind 3,30 --disturbance 15'")
+    ap.add_argument("--retime", action="store_true",
+                    help="fly the reference slowed along its path to fit the thrust envelope "
+                         "(90 %%), uploaded as a track file; the report says what it cost "
+                         "and gained")
     ap.add_argument("--instance", type=int, default=None, metavar="N",
                     help="run the boat as instance N (system id 1 + N), on free ports")
     args = ap.parse_args(argv)
@@ -164,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
                        seed=args.seed, duration_s=args.duration, timeout_s=args.timeout,
                        progress=sys.stderr.isatty(), figures=not args.no_figures,
                        extra_sitl_args=shlex.split(args.sim), instance=args.instance,
-                       sensors=args.sensors)
+                       sensors=args.sensors, retime=args.retime)
     except (ScenarioError, ValueError, GcsError, RehearsalError) as exc:
         print(f"roboboat-rehearse: {exc}", file=sys.stderr)
         return 1
@@ -180,9 +198,9 @@ def main(argv: list[str] | None = None) -> int:
 def fleet_main(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """A fleet file: every boat's rehearsal at once (rehearsal.fleet)."""
     if args.instance is not None or args.seed is not None or args.duration is not None \
-            or args.sim or args.sensors is not None:
-        ap.error("with a fleet file, --instance, --seed, --duration, --sim and --sensors are "
-                 "set per boat in the file")
+            or args.sim or args.sensors is not None or args.retime:
+        ap.error("with a fleet file, --instance, --seed, --duration, --sim, --sensors and "
+                 "--retime are set per boat in the file")
     options = ["--speed", repr(args.speed)] + (["--realtime"] if args.realtime else [])
     options += [] if args.timeout is None else ["--timeout", repr(args.timeout)]
     options += ["--no-figures"] if args.no_figures else []

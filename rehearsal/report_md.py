@@ -32,8 +32,8 @@ _QUIET = frozenset({"first_actuator", "stop"})
 
 
 def seconds(t: float) -> str:
-    """A time for people: 0.1 s below 100 s, whole seconds above."""
-    return f"{t:.1f} s" if abs(t) < 100 else f"{t:.0f} s"
+    """A duration for people: to 0.1 s below 1000 s, whole seconds above."""
+    return f"{t:.1f} s" if abs(t) < 1000 else f"{t:.0f} s"
 
 
 def at(t: float) -> str:

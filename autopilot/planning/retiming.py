@@ -83,10 +83,15 @@ class TimeMap:
     t_nodes_s: tuple[float, ...]
     coefficients: tuple[tuple[float, ...], ...]  # per interval, highest power first
     tau_end_s: float
+    # (tau_s, s, s_dot_per_s) per node: what a track file stores to rebuild this map
+    # bit for bit (autopilot.planning.tracks, [time_map])
+    node_values: tuple[tuple[float, ...], ...] = ()
 
     @classmethod
     def from_nodes(cls, t_s: np.ndarray, tau_s: np.ndarray, s: np.ndarray,
                    s_dot_per_s: np.ndarray) -> TimeMap:
+        t_s, tau_s, s, s_dot_per_s = (np.asarray(a, dtype=float)
+                                      for a in (t_s, tau_s, s, s_dot_per_s))
         bp = BPoly.from_derivatives(t_s, np.column_stack([tau_s, s, s_dot_per_s]))
         pp = PPoly.from_bernstein_basis(bp)
         rate = pp.derivative()
@@ -96,7 +101,14 @@ class TimeMap:
             raise RetimingError("retime: the interpolated tau(t) is not strictly increasing; "
                                 "refine grid_step_s or increase smoothing_window_s")
         return cls(tuple(float(x) for x in t_s), tuple(map(tuple, pp.c.T.tolist())),
-                   float(tau_s[-1]))
+                   float(tau_s[-1]), (tuple(tau_s.tolist()), tuple(s.tolist()),
+                                      tuple(s_dot_per_s.tolist())))
+
+    def as_table(self) -> dict[str, list[float]]:
+        """The nodes as a track file's [time_map] table (autopilot.planning.tracks)."""
+        tau, s, s_dot = self.node_values
+        return {"t_s": list(self.t_nodes_s), "tau_s": list(tau), "rate": list(s),
+                "rate_dot_per_s": list(s_dot)}
 
     @property
     def duration_s(self) -> float:
@@ -180,6 +192,20 @@ class RetimedHeading:
             return self.original.evaluate(shifted, self.original_path)
         tau, s, s_dot = self.time_map.evaluate(t_s)
         return scale_heading_sample(self.original.evaluate(tau, self.original_path), s, s_dot)
+
+
+def with_time_map(trajectory: Trajectory, time_map: TimeMap) -> Trajectory:
+    """`trajectory` traversed along tau(t): its path, heading law and waypoint times
+    re-parameterised (a tangent law follows the retimed path by itself)."""
+    law = trajectory.heading
+    heading = (law if isinstance(law, TangentHeading)
+               else RetimedHeading(law, trajectory.path, time_map))
+    return replace(
+        trajectory,
+        path=RetimedPath(trajectory.path, time_map),
+        heading=heading,
+        waypoint_times_s=tuple(time_map.time_of(w) for w in trajectory.waypoint_times_s),
+    )
 
 
 # ------------------------------------------------------------------------ the profile
@@ -357,18 +383,11 @@ def retime(
                              original_check.peak_fraction <= target_fraction + tolerance,
                              original_check)
 
-    heading_of = ((lambda tm: law) if isinstance(law, TangentHeading)
-                  else (lambda tm: RetimedHeading(law, path, tm)))
     for iteration in range(1, max_iterations + 1):
         b = smooth_rate_squared(limit**2, float(tau[1] - tau[0]), max_s_rate_per_s,
                                 smoothing_window_s)
         time_map = _time_map_from_profile(tau, b)
-        retimed = replace(
-            trajectory,
-            path=RetimedPath(path, time_map),
-            heading=heading_of(time_map),
-            waypoint_times_s=tuple(time_map.time_of(w) for w in trajectory.waypoint_times_s),
-        )
+        retimed = with_time_map(trajectory, time_map)
         result = check(retimed)
         over = result.fraction > target_fraction + 0.5 * tolerance
         converged = result.peak_fraction <= target_fraction + tolerance

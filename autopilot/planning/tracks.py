@@ -24,6 +24,7 @@ max and min match the thesis as well.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -39,6 +40,7 @@ from autopilot.core.trajectory import (
     Trajectory,
     rotate,
 )
+from autopilot.planning.retiming import RetimingError, TimeMap, with_time_map
 from datafile import DataFileError, Table, read_toml
 
 # The repository's track files (valid for a source checkout / editable install).
@@ -316,6 +318,7 @@ _COMMON_FIELDS = (
     "start_m",
     "initial_offset_m",
     "heading",
+    "time_map",
 )
 _SHAPE_FIELDS: dict[str, tuple[str, ...]] = {
     "corner": (
@@ -408,6 +411,40 @@ def _build_path(fields: Table, shape: str, duration_s: float, start_m: tuple[flo
     )
 
 
+_TIME_MAP_FIELDS = ("t_s", "tau_s", "rate", "rate_dot_per_s")
+
+
+def time_map_from_table(fields: Table, duration_s: float) -> TimeMap:
+    """A [time_map] table: the re-timed traversal tau(t) of the track, as nodes
+    (t_s, tau_s = track time, rate = dtau/dt, rate_dot_per_s) from
+    autopilot.planning.retiming.TimeMap.as_table (docs/report.md#retime).
+
+    The nodes must start at t = tau = 0, increase strictly, end at tau = duration_s (the
+    track's own duration) and keep the rate in (0, 1]."""
+    fields.check_keys(_TIME_MAP_FIELDS, required=_TIME_MAP_FIELDS)
+    cols = [fields.numbers(k, nonempty=True) for k in _TIME_MAP_FIELDS]
+    t, tau, rate, rate_dot = cols
+    n = len(t)
+    for key, col in zip(_TIME_MAP_FIELDS, cols, strict=True):
+        if len(col) != n or n < 2:
+            raise fields.error(key, f"{len(col)} values; every column needs the {n} of t_s "
+                               "(at least 2)")
+    if t[0] != 0.0 or tau[0] != 0.0:
+        raise fields.error("t_s", "the first node must be t_s = tau_s = 0")
+    for key, col in (("t_s", t), ("tau_s", tau)):
+        if any(b <= a for a, b in itertools.pairwise(col)):
+            raise fields.error(key, "must increase strictly")
+    if not math.isclose(tau[-1], duration_s, rel_tol=0.0, abs_tol=1e-6):
+        raise fields.error("tau_s", f"ends at {tau[-1]:g} s; must end at duration_s = "
+                           f"{duration_s:g} s")
+    if any(not 0.0 < r <= 1.0 for r in rate):
+        raise fields.error("rate", "every rate must lie in (0, 1]")
+    try:
+        return TimeMap.from_nodes(t, tau, rate, rate_dot)
+    except RetimingError as exc:
+        raise fields.error(None, str(exc)) from exc
+
+
 def _vector2(fields: Table, key: str) -> tuple[float, float]:
     x, y = fields.numbers(key, (0.0, 0.0), length=2, what=_XY)
     return x, y
@@ -443,12 +480,16 @@ def track_from_table(
         if heading_table is None:
             raise fields.error("heading", "missing: give a [heading] table or pass heading=")
         heading = heading_law(heading_table)
-    return Trajectory(
+    trajectory = Trajectory(
         path=path,
         heading=heading,
         name=name,
         initial_offset_m=offset if initial_offset_m is None else initial_offset_m,
     )
+    if "time_map" in fields:
+        time_map = time_map_from_table(fields.table("time_map"), duration_s)
+        trajectory = with_time_map(trajectory, time_map)
+    return trajectory
 
 
 def load_track(
