@@ -116,22 +116,31 @@ def _path_figure(ax, log: RunLog, e_xy: np.ndarray) -> None:
 def write_figures(log: RunLog, out: Path, title: str,
                   infeasible_spans_s: tuple | list = (),
                   events: list[dict] | tuple = ()) -> list[Path]:
-    """The run's figures; time plots shade the infeasible and saturated spans and mark
-    incidents, failsafes and failures (docs/report.md#figures)."""
+    """The run's figures as PNG files in `out` (build_figures)."""
     out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for name, fig in build_figures(log, title, infeasible_spans_s, events).items():
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        written.append(out / name)
+    return written
+
+
+def build_figures(log: RunLog, title: str, infeasible_spans_s: tuple | list = (),
+                  events: list[dict] | tuple = ()) -> dict[str, plt.Figure]:
+    """The run's figures by file name; time plots shade the infeasible and saturated
+    spans and mark incidents, failsafes and failures (docs/report.md#figures). The
+    caller closes them."""
     t = log.col("t_s")
     e_xy, e_psi = tracking_errors(log)
-    written: list[Path] = []
+    built: dict[str, plt.Figure] = {}
     infeasible = [tuple(s) for s in infeasible_spans_s]
     saturated = saturated_spans(t, log.col("saturated"))
     events = list(events)
 
     def save(fig, name: str) -> None:
-        fig.tight_layout()
-        p = out / name
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        written.append(p)
+        built[name] = fig
 
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     ax.plot(log.col("xd_m"), log.col("yd_m"), "k--", lw=1.2, label="desired")
@@ -208,7 +217,7 @@ def write_figures(log: RunLog, out: Path, title: str,
     save(fig, "disturbance.png")
     if on_estimate:
         write_estimate_figure(log, t, title, save)
-    return written
+    return built
 
 
 def write_estimate_figure(log: RunLog, t: np.ndarray, title: str, save) -> None:

@@ -166,9 +166,19 @@ def _said_after(events: list[dict], t: float, exclude: dict) -> str:
         and t <= e.get("t_s", -1) <= t + RESPONSE_WINDOW_S]
     if not said:
         return f"nothing within {seconds(RESPONSE_WINDOW_S)}"
-    return "; ".join(f"{at(e['t_s'])}: " + (e.get("detail", "") if e["kind"] == "statustext"
-                                            else f"{e['kind']} {_fields(e)}")
-                     for e in said[:3])
+    return "; ".join(f"{at(e['t_s'])}: {_event_phrase(e)}" for e in said[:3])
+
+
+def _event_phrase(e: dict) -> str:
+    """One event in words: a message as sent, a failsafe and its action, a failure."""
+    if e["kind"] == "statustext":
+        return str(e.get("detail", ""))
+    if e["kind"] == "failsafe":
+        state = "failsafe" if e.get("active", True) else "failsafe cleared"
+        return f"{e.get('type', '?')} {state}, {e.get('action')}"
+    if e["kind"] == "thruster_failed":
+        return f"{thruster_name(int(e.get('thruster', 0)))} failed"
+    return f"{e['kind']} {_fields(e)}"
 
 
 def incidents_lines(events: list[dict]) -> str:
