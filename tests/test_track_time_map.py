@@ -1,0 +1,54 @@
+"""A re-timed reference as a track file (autopilot.planning.tracks [time_map];
+docs/report.md#retime): written from the retimer's nodes, read back by the vehicle's
+own reader into the very same reference; a bad table is refused naming its field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from autopilot.core.vehicle_model import load_vehicle_model
+from autopilot.planning.tracks import TrackFileError, track_from_table
+from datafile import parse_toml
+from gcs_scripts.track_files import dump_track_toml, retimed_track_text, track_text_for
+from rehearsal.offline import retimed_scenario
+from rehearsal.scenario import load_scenario
+from tests.mavlink_vehicle_stub import REPO
+
+SIM3 = REPO / "missions" / "thesis" / "sim3.toml"
+
+
+@pytest.fixture(scope="module")
+def retimed():
+    scn = load_scenario(SIM3)
+    model = load_vehicle_model()
+    new, res = retimed_scenario(scn, model, scn.supply_voltage_v)
+    text = retimed_track_text(track_text_for(SIM3), res.time_map.as_table(), "sim3 re-timed")
+    return new.trajectory, res, text
+
+
+def test_the_track_file_rebuilds_the_retimed_reference_bit_for_bit(retimed):
+    traj, res, text = retimed
+    back = track_from_table(parse_toml(text, "x", TrackFileError), "x")
+    assert back.duration_s == traj.duration_s == res.duration_s > 135.0
+    for t in np.linspace(0.0, traj.duration_s, 301):
+        assert back.sample(float(t)) == traj.sample(float(t)), t
+
+
+def _with(text: str, key: str, transform) -> str:
+    table = parse_toml(text, "x", TrackFileError)
+    table["time_map"][key] = transform(table["time_map"][key])
+    return dump_track_toml(table)
+
+
+@pytest.mark.parametrize(("key", "transform", "problem"), [
+    ("tau_s", lambda v: [0.99 * x for x in v], "must end at duration_s = 135 s"),
+    ("rate", lambda v: [1.5, *v[1:]], "every rate must lie in (0, 1]"),
+    ("rate_dot_per_s", lambda v: v[:-1], "every column needs the"),
+    ("t_s", lambda v: [v[0], v[2], v[1], *v[3:]], "must increase strictly"),
+])
+def test_a_bad_time_map_is_refused_naming_the_field(retimed, key, transform, problem):
+    bad = _with(retimed[2], key, transform)
+    with pytest.raises(TrackFileError) as exc:
+        track_from_table(parse_toml(bad, "active.toml", TrackFileError), "active.toml")
+    assert f"time_map.{key}" in str(exc.value) and problem in str(exc.value)
