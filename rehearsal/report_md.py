@@ -265,14 +265,14 @@ def feasibility_lines(f: dict | None, metrics: dict) -> str:
     if not f:
         return ""
     spans = f.get("spans_over_100pct_s") or []
-    lines = ["## Can four T200s follow this reference?", ""]
+    lines = ["## Can the thrusters follow this reference?", ""]
     if not spans:
         lines.append(f"Yes: its thrust demand peaks at {percent(f['peak_envelope_fraction'])} "
                      f"of the envelope (at {at(f['peak_time_s'])}).")
         return "\n".join(lines) + "\n"
     where = ", ".join(f"{at(a)} to {b:.1f} s" for a, b in spans)
     lines.append(f"Not everywhere: from {where} the reference asks for more thrust than the "
-                 f"four thrusters have (peak {percent(f['peak_envelope_fraction'])} of the "
+                 f"working thrusters have (peak {percent(f['peak_envelope_fraction'])} of the "
                  f"envelope at {at(f['peak_time_s'])}). No gains can follow it there; the "
                  "figures shade these spans. Fly it re-timed (`roboboat-rehearse --retime`: "
                  "the same path, slowed where it is too expensive).")
