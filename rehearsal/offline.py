@@ -245,6 +245,8 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
         metrics["retimed"] = retimed.as_dict()
     metrics["supply_voltage_v"] = scn.supply_voltage_v
     metrics["hold_s"] = hold_s
+    if duration_s is not None:  # shortened on purpose: the report says so, not "failed"
+        metrics["stop_after_s"] = duration_s
     metrics |= navigation_metrics(runlog, sensors)
     metrics["conditions"] = run_conditions(
         scn.environment, supply_v=scn.supply_voltage_v, vessel_profile=hull.profile,

@@ -126,6 +126,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                                     exit_codes=exit_codes, flight=mon,
                                     params_unknown=flight.params_unknown, sensors=profile)
         metrics["rehearsal"] |= {"instance": instance, "sysid": sysid}
+        if duration_s is not None:  # shortened on purpose: the report says so
+            metrics["stop_after_s"] = duration_s
         if retimed is not None:
             from rehearsal.retime import RETIMED_TRACK_FILE, as_given
 

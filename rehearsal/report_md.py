@@ -81,6 +81,13 @@ def verdict(metrics: dict, events: list[dict], plan_s: float | None) -> tuple[bo
     else:
         complete = plan_s is None or t_end >= plan_s - 0.011
     complete = complete and not capsize and not metrics.get("capsized")
+    stop = metrics.get("stop_after_s")
+    shortened = (stop is not None and plan_s is not None and stop < plan_s - 0.011
+                 and t_end >= stop - 0.011)
+    if shortened and not complete and not capsize and not metrics.get("capsized") \
+            and not failsafes:
+        return False, (f"Stopped at {at(t_end)} as asked (--duration): {seconds(t_end)} of "
+                       f"the {seconds(plan_s)} track flown, nothing went wrong.")
     if complete:
         text = (f"Mission complete: the {seconds(plan_s)} track flown to its end"
                 if plan_s is not None else f"Mission complete in {seconds(t_end)}")
@@ -284,6 +291,9 @@ def retime_lines(r: dict | None, metrics: dict) -> str:
     if not r:
         return ""
     extra = r["duration_s"] - r["original_duration_s"]
+    if r["duration_s"] == r["original_duration_s"]:
+        return ("## Re-timed reference\n\nNothing to re-time: the reference already fits the "
+                f"envelope (peak {percent(r['peak_envelope_fraction'])}); flown as given.\n")
     lines = ["## Re-timed reference", "",
              f"Flown on the re-timed reference: {seconds(r['duration_s'])} instead of "
              f"{seconds(r['original_duration_s'])}, {seconds(extra)} longer "

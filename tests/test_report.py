@@ -110,6 +110,10 @@ def test_verdicts_of_failed_runs_say_why():
     # the offline runner: complete when the whole reference was flown
     assert verdict(metrics(sim_time_s=12.0), [], T_END_S)[0] is False
     assert verdict(metrics(), [], T_END_S)[0] is True
+    # shortened on purpose (--duration) is not a failure
+    assert verdict(metrics(sim_time_s=10.0, stop_after_s=10.0), [], T_END_S) == (
+        False, "Stopped at t = 10.0 s as asked (--duration): 10.0 s of the 20.0 s track "
+               "flown, nothing went wrong.")
     # a passive failsafe ("report only") does not end the mission
     passive = [{"t_s": 3.0, "kind": "failsafe", "type": "battery", "action": "none"}]
     assert verdict(metrics(), passive, T_END_S) == (
