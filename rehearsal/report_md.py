@@ -22,7 +22,7 @@ _PASSIVE_ACTIONS = frozenset({"", "none", "nothing", "report", "0", "warn"})
 #: How long after an incident the vehicle's messages count as its response [s].
 RESPONSE_WINDOW_S = 10.0
 #: Kinds with a section of their own; everything else goes to "Other events".
-_SECTIONED = frozenset({"failsafe", "incident", "thruster_failed", "left_fit_box",
+_SECTIONED = frozenset({"failsafe", "incident", "fault", "thruster_failed", "left_fit_box",
                         "back_in_fit_box", "capsized", "nonfinite", "statustext"})
 #: Bookkeeping kinds of the sitl that tell a user nothing (docs/report.md#events).
 _QUIET = frozenset({"first_actuator", "stop"})
@@ -107,12 +107,26 @@ def verdict(metrics: dict, events: list[dict], plan_s: float | None) -> tuple[bo
                    f"stopped at {at(t_end)}{more}.")
 
 
+#: An error peak this long after an infeasible span still belongs to it [s] (the loop
+#: needs a moment to catch up once the thrust is back).
+CATCH_UP_S = 2.0
+
+
 def tracking_sentence(metrics: dict, runlog: RunLog | None) -> str:
+    """Mean and worst position error, when the worst happened, and whether it happened
+    where the reference asks for more thrust than there is."""
     e = metrics["e_xy_m"]
     text = f"Position error mean {length(e['mean'])}, worst {length(e['max'])}"
     if runlog is not None and runlog.n:
         e_xy, _ = tracking_errors(runlog)
-        text += f" at {at(float(runlog.col('t_s')[int(np.argmax(e_xy))]))}"
+        t_worst = float(runlog.col("t_s")[int(np.argmax(e_xy))])
+        text += f" at {at(t_worst)}"
+        spans = (metrics.get("feasibility") or {}).get("spans_over_100pct_s") or []
+        inside = [(a, b) for a, b in spans if a <= t_worst <= b + CATCH_UP_S]
+        if inside:
+            a, b = inside[0]
+            text += (f", in the span {a:.1f}-{b:.1f} s where the reference asks for more "
+                     "thrust than the thrusters have")
     return text + f"; heading error mean {metrics['e_psi_deg']['mean']:.1f} deg."
 
 
@@ -189,8 +203,9 @@ def _event_phrase(e: dict) -> str:
 
 
 def incidents_lines(events: list[dict]) -> str:
-    """Incidents (scripted or injected) and failsafes, each with the vehicle's response."""
-    rows = [e for e in events if e.get("kind") in ("incident", "failsafe")]
+    """Incidents (scripted or injected), the simulator's scheduled faults, and failsafes,
+    each with the vehicle's response."""
+    rows = [e for e in events if e.get("kind") in ("incident", "fault", "failsafe")]
     lines = ["## Incidents and failsafes", ""]
     if not rows:
         return "\n".join([*lines, "None.", ""])
@@ -198,6 +213,9 @@ def incidents_lines(events: list[dict]) -> str:
     for e in rows:
         if e["kind"] == "incident":
             what = f"incident: {e.get('what', '')} {e.get('detail', '')}".strip()
+            response = _said_after(events, e["t_s"], e)
+        elif e["kind"] == "fault":
+            what = f"fault: {e.get('detail', '')}".strip()
             response = _said_after(events, e["t_s"], e)
         else:
             state = "failsafe" if e.get("active", True) else "failsafe cleared"

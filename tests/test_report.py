@@ -93,7 +93,14 @@ def test_verdict_of_a_complete_run_is_the_first_line_with_its_duration():
                        name="sim3")
     first = text.splitlines()[0]
     assert first == "# sim3 (T200): Mission complete: the 20.0 s track flown to its end."
-    assert "Position error mean 0.8 cm, worst 12.6 cm at t = 7.0 s" in text
+    assert "Position error mean 0.8 cm, worst 12.6 cm at t = 7.0 s;" in text
+    infeasible = metrics(feasibility={"spans_over_100pct_s": [list(INFEASIBLE_SPAN_S)],
+                                      "peak_envelope_fraction": 1.06, "peak_time_s": 6.6})
+    text = report_text(title="x", description="", metrics=infeasible, events=[],
+                       runlog=synthetic_log(), plan_s=T_END_S, thesis=None, name="x")
+    assert ("worst 12.6 cm at t = 7.0 s, in the span 6.0-7.5 s where the reference asks for "
+            "more thrust than the thrusters have") in text
+    assert "from t = 6.0 s to 7.5 s the reference asks for more thrust" in text
 
 
 def test_verdicts_of_failed_runs_say_why():
@@ -166,6 +173,10 @@ def test_incidents_and_failsafes_are_listed_with_the_vehicles_response():
         "| 15.0 s | GCS failsafe cleared | stays in its mode (RTL) |",
     ]
     assert "None." in incidents_lines([])
+    fault = [{"t_s": 0.0, "kind": "fault", "detail": "thruster 1 dead", "thruster": 1},
+             {"t_s": 0.5, "kind": "thruster_failed", "thruster": 1}]
+    assert ("| 0.0 s | fault: thruster 1 dead | t = 0.5 s: thruster 1 (fore-starboard) "
+            "failed |") in incidents_lines(fault)
 
 
 def test_thruster_failures_name_where_the_thruster_sits():
