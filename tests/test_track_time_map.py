@@ -52,3 +52,18 @@ def test_a_bad_time_map_is_refused_naming_the_field(retimed, key, transform, pro
     with pytest.raises(TrackFileError) as exc:
         track_from_table(parse_toml(bad, "active.toml", TrackFileError), "active.toml")
     assert f"time_map.{key}" in str(exc.value) and problem in str(exc.value)
+
+
+def test_retimed_mission_uploads_the_time_map_and_refuses_waypoints(tmp_path):
+    from rehearsal.mission import load_mission
+    from rehearsal.retime import retimed_mission
+
+    mission, res = retimed_mission(load_mission(SIM3))
+    assert "[time_map]" in mission.track_text
+    assert mission.duration_s == res.duration_s > 135.0
+    assert mission.scenario.trajectory is mission.trajectory  # the sitl's start pose too
+    wpl = tmp_path / "m.waypoints"
+    wpl.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t46.45\t6.6\t0\t1\n"
+                   "1\t0\t3\t16\t0\t0\t0\t0\t46.4501\t6.6\t0\t1\n")
+    with pytest.raises(ValueError, match="--retime needs a track or a scenario"):
+        retimed_mission(load_mission(wpl))
