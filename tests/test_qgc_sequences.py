@@ -16,6 +16,7 @@ next one starts (the stack is lockstep, so a minute of holding costs seconds).""
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -143,8 +144,11 @@ def test_pause_in_hold_holds_half_a_metre_and_3_deg_for_60_s_then_continue_resum
     second leg; after braking (10 s) it must stay within 0.5 m of the point it came to
     rest at, and of the point its reference holds (NAV_CONTROLLER_OUTPUT xtrack_error),
     with the heading it had, for 60 s of its clock."""
+    deadline = time.monotonic() + 60.0  # wall s; the mission runs from the test above
     while True:  # the newest position: half way up the second leg, cruising
         pos = qgc.link.recv("LOCAL_POSITION_NED", 3)
+        assert pos is not None and time.monotonic() < deadline, \
+            "the boat is not cruising up the second leg (run with the start-mission test)"
         if pos.x > 4.0:
             break
     att = qgc.link.recv("ATTITUDE", 3)
