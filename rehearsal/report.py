@@ -115,11 +115,13 @@ def _path_figure(ax, log: RunLog, e_xy: np.ndarray) -> None:
 
 def write_figures(log: RunLog, out: Path, title: str,
                   infeasible_spans_s: tuple | list = (),
-                  events: list[dict] | tuple = ()) -> list[Path]:
+                  events: list[dict] | tuple = (), on_estimate: bool | None = None
+                  ) -> list[Path]:
     """The run's figures as PNG files in `out` (build_figures)."""
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    for name, fig in build_figures(log, title, infeasible_spans_s, events).items():
+    for name, fig in build_figures(log, title, infeasible_spans_s, events,
+                                   on_estimate).items():
         fig.tight_layout()
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
@@ -128,10 +130,13 @@ def write_figures(log: RunLog, out: Path, title: str,
 
 
 def build_figures(log: RunLog, title: str, infeasible_spans_s: tuple | list = (),
-                  events: list[dict] | tuple = ()) -> dict[str, plt.Figure]:
+                  events: list[dict] | tuple = (), on_estimate: bool | None = None
+                  ) -> dict[str, plt.Figure]:
     """The run's figures by file name; time plots shade the infeasible and saturated
     spans and mark incidents, failsafes and failures (docs/report.md#figures). The
-    caller closes them."""
+    caller closes them. `on_estimate`: the run flew on the EKF (metrics' `feedback`);
+    None judges by the log's GPS fixes. A truth-feedback rehearsal's log can hold the
+    one frame the EKF ran before AHRS_EKF_TYPE reached the vehicle."""
     t = log.col("t_s")
     e_xy, e_psi = tracking_errors(log)
     built: dict[str, plt.Figure] = {}
@@ -145,7 +150,8 @@ def build_figures(log: RunLog, title: str, infeasible_spans_s: tuple | list = ()
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     ax.plot(log.col("xd_m"), log.col("yd_m"), "k--", lw=1.2, label="desired")
     ax.plot(log.col("x_m"), log.col("y_m"), "C0", lw=1.0, label="actual (truth)")
-    on_estimate = _flew_on_estimate(log)
+    if on_estimate is None:
+        on_estimate = _flew_on_estimate(log)
     if on_estimate:
         ax.plot(log.col("xe_m"), log.col("ye_m"), "C1", lw=0.8, label="estimate (EKF)")
         ax.plot(log.col("gps_x_m"), log.col("gps_y_m"), ".", color="C2", ms=2.0,

@@ -57,7 +57,9 @@ def write_folder(out: Path, *, name: str, title: str, description: str, metrics:
     (out / "events.json").write_text(json.dumps(events, indent=1) + "\n")
     if figures:
         spans = feasibility.over_spans_s if feasibility is not None else ()
-        write_figures(runlog, out, title, infeasible_spans_s=spans, events=events)
+        flew = metrics.get("feedback")
+        write_figures(runlog, out, title, infeasible_spans_s=spans, events=events,
+                      on_estimate=None if flew is None else flew == "ekf")
     (out / "report.md").write_text(report_text(
         title=title, description=description, metrics=metrics, events=events,
         runlog=runlog, plan_s=plan_s, thesis=thesis, name=name))

@@ -304,3 +304,16 @@ def test_report_folder_holds_every_file(tmp_path):
                  "e_xy.png", "thrusts.png"):
         assert (tmp_path / name).is_file(), name
     assert (tmp_path / "report.md").read_text().startswith("# x (T200): Mission complete")
+
+
+def test_the_estimate_figure_follows_the_feedback_flown_not_a_stray_fix_in_the_log():
+    """A truth-feedback rehearsal's log can hold one frame of EKF output (the frame before
+    AHRS_EKF_TYPE reached the vehicle): the metrics' feedback decides, not that row."""
+    log = synthetic_log()
+    log.data[: log.n, IDX["gps_x_m"]] = np.nan
+    log.data[0, IDX["gps_x_m"]] = log.data[0, IDX["gps_y_m"]] = 0.0
+    for on_estimate, expected in ((False, False), (True, True), (None, True)):
+        figs = build_figures(log, "one stray fix", on_estimate=on_estimate)
+        assert ("estimate.png" in figs) is expected, on_estimate
+        for f in figs.values():
+            plt.close(f)
