@@ -54,7 +54,8 @@ def test_groups_hold_the_messages_ardurover_puts_in_them_and_all_are_built(serve
         "NAV_CONTROLLER_OUTPUT": "EXTENDED_STATUS", "SYSTEM_TIME": "EXTRA3",
         "BATTERY_STATUS": "EXTRA3", "EKF_STATUS_REPORT": "EXTRA3",
         "ESC_TELEMETRY_1_TO_4": "EXTRA1", "HOME_POSITION": None,
-        "AUTOPILOT_VERSION": None, "EXTENDED_SYS_STATE": None}
+        "AUTOPILOT_VERSION": None, "EXTENDED_SYS_STATE": None,
+        "FENCE_STATUS": "EXTENDED_STATUS"}
     assert {m for members in GROUPS.values() for m in members} <= served
 
 
@@ -287,8 +288,9 @@ def test_request_message_serves_every_built_message(server):
         if replies[0].result == M.MAV_RESULT_ACCEPTED:
             assert replies[1].get_msgId() == msg_id
     failed = {M.mavlink_map[i].msgname for i, r in results.items() if r != M.MAV_RESULT_ACCEPTED}
-    # nothing to report without a running plan; everything else is answered
-    assert failed == {"NAV_CONTROLLER_OUTPUT", "POSITION_TARGET_GLOBAL_INT"}
+    # nothing to report without a running plan, nor without an enabled fence;
+    # everything else is answered
+    assert failed == {"NAV_CONTROLLER_OUTPUT", "POSITION_TARGET_GLOBAL_INT", "FENCE_STATUS"}
     assert set(results.values()) <= {M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_FAILED}
     available_modes = 435  # QGC asks for it; not in pymavlink 2.4's dialect
     assert request(available_modes)[0].result == M.MAV_RESULT_UNSUPPORTED

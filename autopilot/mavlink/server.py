@@ -133,6 +133,10 @@ class VehicleServer:
                 out.append(M.MAVLink_mission_item_reached_message(e.seq))
             elif isinstance(e, ev.PlanProgressed):
                 out.append(self.telemetry.mission_current())
+            elif isinstance(e, ev.FailsafeChanged) and e.type == "fence":
+                status = self.telemetry.fence_status()  # at once, as AC_Fence on a breach
+                if status is not None:
+                    out.append(status)
             elif isinstance(e, ev.HomeSet):
                 home = self.telemetry.home_position()
                 if home is not None:

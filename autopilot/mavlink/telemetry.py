@@ -74,6 +74,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status,
             M.MAVLINK_MSG_ID_ESC_TELEMETRY_1_TO_4: self.esc_telemetry,
             M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: self.position_target,
+            M.MAVLINK_MSG_ID_FENCE_STATUS: self.fence_status,
         }
 
     @property
@@ -98,7 +99,11 @@ class Telemetry:
         return bm
 
     def heartbeat(self):
+        """system_status CRITICAL while a failsafe stands (ArduRover's
+        vehicle_system_status), else ACTIVE armed, STANDBY disarmed."""
         status = M.MAV_STATE_ACTIVE if self.v.armed else M.MAV_STATE_STANDBY
+        if self.v.failsafe_active():
+            status = M.MAV_STATE_CRITICAL
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_SURFACE_BOAT,
                                            M.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                            self.base_mode(), int(self.v.mode), status, 3)
@@ -156,17 +161,27 @@ class Telemetry:
         if v.prearm_problem() is None:
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
         present = _SENSORS
+        enabled = _SENSORS
         mv, ca, pct = _UINT16_MAX, -1, -1
         if v.battery.enabled:
             present |= M.MAV_SYS_STATUS_SENSOR_BATTERY
+            enabled |= M.MAV_SYS_STATUS_SENSOR_BATTERY
             bat = v.battery.state()
-            if bat is not None:
+            if bat is not None and v.battery_failsafe.level == 0:  # a failsafed pack is unhealthy
                 health |= M.MAV_SYS_STATUS_SENSOR_BATTERY
+            if bat is not None:
                 mv = min(round(bat.voltage_v * 1000), _UINT16_MAX)
                 ca = _clamp_i16(bat.current_a * 100)
                 pct = -1 if bat.remaining_pct is None else bat.remaining_pct
+        cfg = v.fence_config()
+        if cfg is not None and cfg.present:  # AC_Fence's sys_status_present/enabled/failed
+            present |= M.MAV_SYS_STATUS_GEOFENCE
+            if v.fence_is_enabled() and int(v.params["FENCE_ACTION"]) != 0:
+                enabled |= M.MAV_SYS_STATUS_GEOFENCE
+            if not v.fence.breaches:
+                health |= M.MAV_SYS_STATUS_GEOFENCE
         return M.MAVLink_sys_status_message(
-            present, present, health, 0, mv, ca, pct, 0,
+            present, enabled, health, 0, mv, ca, pct, 0,
             min(self._comm_errors(), 0xFFFF), 0, 0, 0, 0, 0, 0, 0)
 
     def gps_raw(self):
@@ -252,6 +267,19 @@ class Telemetry:
             round(bat.consumed_mah), round(bat.consumed_wh * 36.0),
             -1 if bat.remaining_pct is None else bat.remaining_pct, 0,
             M.MAV_BATTERY_CHARGE_STATE_OK, [0, 0, 0, 0], 0, 0)
+
+    def fence_status(self):
+        """FENCE_STATUS while the fence is enabled and present (ArduPilot's sender):
+        breached or not, breach count, boundary breach, time of the last breach."""
+        v = self.v
+        cfg = v.fence_config() if v.fence_is_enabled() else None
+        if cfg is None or not cfg.present:
+            return None
+        breached = v.fence.breaches & cfg.present
+        return M.MAVLink_fence_status_message(
+            1 if breached else 0, min(v.fence.breach_count, _UINT16_MAX),
+            M.FENCE_BREACH_BOUNDARY if breached else M.FENCE_BREACH_NONE,
+            round(v.fence.breach_time_s * 1000) & 0xFFFFFFFF, M.FENCE_MITIGATE_NONE)
 
     # ------------------------------------------------------------------ ground-station surface
     def raw_imu(self):

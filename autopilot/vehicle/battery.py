@@ -54,6 +54,11 @@ class BatteryMonitor:
     def enabled(self) -> bool:
         return int(self.params["BATT_MONITOR"]) != BATT_MONITOR_DISABLED
 
+    @property
+    def has_current(self) -> bool:
+        """A current has been measured (ArduPilot's capacity failsafes need one)."""
+        return self._have_current
+
     def update(self, esc: EscSample, time_usec: int) -> None:
         """One ESC sample measured up to `time_usec` (sim time)."""
         power_w = esc.voltage_v * float(np.sum(esc.current_a))

@@ -69,4 +69,19 @@ class ThrusterFailed:
     current_a: float
 
 
-Event = StatusText | StateChanged | ItemReached | PlanProgressed | HomeSet | ThrusterFailed
+@dataclass(frozen=True, slots=True)
+class FailsafeChanged:
+    """A failsafe fired (active) or its cause cleared (docs/failsafes.md). type: "gcs",
+    "battery_low", "battery_critical", "fence", "sim_link" or "thrusters"; action: what
+    the vehicle did ("RTL", "HOLD", "SMART_RTL", "LOITER", "disarm", "continue",
+    "report", "none"); mode: the mode after it (links.gcs.Mode)."""
+
+    t_s: float
+    type: str
+    active: bool
+    action: str
+    mode: int
+
+
+Event = (StatusText | StateChanged | ItemReached | PlanProgressed | HomeSet | ThrusterFailed
+         | FailsafeChanged)

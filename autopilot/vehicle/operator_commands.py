@@ -35,8 +35,10 @@ class OperatorCommands:
         self.pilot.set(sticks_from_manual_control(y, z, r), now_wall_s)
 
     def tick(self, now_wall_s: float) -> None:
-        """The owner's wall clock (joystick and GUIDED setpoint timeouts use it)."""
+        """The owner's wall clock (joystick and GUIDED setpoint timeouts and the GCS
+        failsafe use it)."""
         self._now_wall_s = now_wall_s
+        self.gcs_failsafe_check(now_wall_s)
 
     # ------------------------------------------------------------------ commands
     def _needs_behaviour(self, what: str) -> tuple[Behaviour | None, str | None]:

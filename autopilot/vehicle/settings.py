@@ -13,9 +13,12 @@ from autopilot.control.gains import AxisGains, Gains
 from autopilot.core.params import ParamStore
 from autopilot.navigation.ekf import EkfNoise
 from autopilot.navigation.estimator import NavConfig
+from autopilot.planning.fence import FenceAreas
 from autopilot.planning.mission_executor import MissionSettings
 from autopilot.planning.transit import TransitSettings
 from autopilot.vehicle.behaviours.station import LoiterSettings
+from autopilot.vehicle.failsafe.battery import BatteryLimits
+from autopilot.vehicle.failsafe.fence import FenceConfig
 
 #: AHRS_EKF_TYPE values: where the loop's state comes from (ArduPilot's numbers).
 AHRS_COMPLEMENTARY = 0
@@ -129,3 +132,17 @@ def nav_config(params: ParamStore) -> NavConfig:
                                f("COMPASS_OFS_Z") / 1000.0),
         loop_rate_hz=f("SCHED_LOOP_RATE"), arm_pos_m=f("NAV_ARM_POS_M"),
         arm_yaw_rad=math.radians(f("NAV_ARM_YAW_DEG")))
+
+
+def battery_limits(params: ParamStore) -> BatteryLimits:
+    """The battery failsafe's BATT_* thresholds and actions."""
+    f = lambda name: float(params[name])  # noqa: E731
+    return BatteryLimits(f("BATT_CAPACITY"), f("BATT_LOW_VOLT"), f("BATT_CRT_VOLT"),
+                         f("BATT_LOW_MAH"), f("BATT_CRT_MAH"), f("BATT_LOW_TIMER"),
+                         int(params["BATT_FS_LOW_ACT"]), int(params["BATT_FS_CRT_ACT"]))
+
+
+def fence_config(params: ParamStore, areas: FenceAreas) -> FenceConfig:
+    """FENCE_TYPE, FENCE_RADIUS, FENCE_MARGIN with the uploaded areas."""
+    return FenceConfig(int(params["FENCE_TYPE"]), float(params["FENCE_RADIUS"]),
+                       float(params["FENCE_MARGIN"]), areas)

@@ -58,6 +58,7 @@ from autopilot.vehicle.events import (
     StatusText,
     ThrusterFailed,
 )
+from autopilot.vehicle.failsafe.checks import FailsafeChecks
 from autopilot.vehicle.manual import (
     Acro,
     Pilot,
@@ -102,7 +103,7 @@ class _NoMission:
         pass
 
 
-class Vehicle(AutoPlans, OperatorCommands):
+class Vehicle(AutoPlans, OperatorCommands, FailsafeChecks):
     """Modes, arming, plans and the control step of one RoboBoat."""
 
     def __init__(self, params: ParamStore, *, model: VehicleModel | None = None,
@@ -114,7 +115,9 @@ class Vehicle(AutoPlans, OperatorCommands):
         self.mission = mission if mission is not None else _NoMission()
         #: Thesis reproduction: thrusts are commanded directly (no ESC, no PWM).
         self.ideal_actuators = ideal_actuators
-        self.sim_alive = False  # set by the owner from the sim link (wall clock)
+        self._sim_alive = False  # set by the owner from the sim link (wall clock)
+        self._sim_seen = False  # frames have come at all (the sim link failsafe needs it)
+        self.sim_link_lost = False
         self.track: Trajectory | None = None
         self.plan_source: str | None = None  # "mission" | "track": the last upload
         self.frame: SensorFrame | None = None
@@ -156,8 +159,9 @@ class Vehicle(AutoPlans, OperatorCommands):
         self.breadcrumbs = Breadcrumbs(float(self.params["SRTL_ACCURACY"]),
                                        int(self.params["SRTL_POINTS"]))
         self.motor_test: MotorTest | None = None
-        #: DO_FENCE_ENABLE's last word (None: never given), for the fence.
+        #: DO_FENCE_ENABLE's last word (None: never given, or FENCE_ENABLE changed since)
         self.fence_enabled: bool | None = None
+        self._reset_failsafes()
         self._auto_pending: str | None = None  # "start" | "resume" at the next armed frame
         self._auto_stale = False  # the plan source changed since self.auto was built
         self._started = True  # the mode's behaviour has planned from a state
@@ -172,6 +176,17 @@ class Vehicle(AutoPlans, OperatorCommands):
     @property
     def mode(self) -> Mode:
         return self.modes.mode
+
+    @property
+    def sim_alive(self) -> bool:
+        """Frames arrive (the owner sets it from the sim link's wall-clock timeout)."""
+        return self._sim_alive
+
+    @sim_alive.setter
+    def sim_alive(self, alive: bool) -> None:
+        if alive != self._sim_alive or (alive and not self._sim_seen):
+            self.sim_link_changed(alive)
+        self._sim_alive = alive
 
     @property
     def armed(self) -> bool:
@@ -293,6 +308,8 @@ class Vehicle(AutoPlans, OperatorCommands):
                                   failed=self.failed_thrusters())
 
     def _on_param(self, name: str, _old: object, _new: object) -> None:
+        if name == "FENCE_ENABLE":
+            self.fence_enabled = None  # the parameter's word overrides DO_FENCE_ENABLE's
         if name in settings.NAV_PARAMS or name == "AHRS_EKF_TYPE":
             self.nav = None  # rebuilt from the new settings at the next frame
         ctrl = self.ctrl
@@ -331,6 +348,9 @@ class Vehicle(AutoPlans, OperatorCommands):
             return f"thrusters {sorted(i + 1 for i in failed)} unavailable"
         if self.motor_test is not None:
             return "motor test running"
+        problem = self.fence_prearm_problem()
+        if problem is not None:
+            return problem
         if self.mode == Mode.AUTO:
             problem = self.plan_problem()
             if problem is not None:
@@ -471,6 +491,7 @@ class Vehicle(AutoPlans, OperatorCommands):
             self.state = self._estimator.update(frame)
         else:
             self.state = frame.truth
+        self.frame_checks(t)
         if not self._answering or (self._last_answered_usec is not None
                                    and frame.time_usec <= self._last_answered_usec):
             return None
@@ -592,7 +613,8 @@ class Vehicle(AutoPlans, OperatorCommands):
         self.battery.update(esc, time_usec)
         if not self.armed or dt <= 0.0 or self.ideal_actuators:
             return
-        for i in self.monitor.update(self.last_pwm, esc.current_a, dt):
+        new = self.monitor.update(self.last_pwm, esc.current_a, dt)
+        for i in new:
             pwm, amps = float(self.last_pwm[i]), float(esc.current_a[i])
             self._events.append(ThrusterFailed(t_s, i + 1, pwm, amps))
             if self.log is not None:
@@ -603,6 +625,8 @@ class Vehicle(AutoPlans, OperatorCommands):
                             f"{amps:.2f} A; excluded from allocation")
             if self.ctrl is not None:
                 self.ctrl.set_failed(self.failed_thrusters())
+        if new:
+            self.thrusters_lost(new)
 
     def _set_home(self, frame: SensorFrame) -> None:
         g = frame.gps
