@@ -64,6 +64,7 @@ class Boat:
         X[0, State.X], X[0, State.Y], X[0, State.PSI] = start
         self.k = 0
         self.wall_s = 0.0
+        self.consumed_mah = np.zeros(4)  # each ESC's charge counter, as the sitl's
         self.texts: list[str] = []
         self.broadcasts: list = []
         self._chunks: dict[int, list[str]] = {}
@@ -85,7 +86,7 @@ class Boat:
         esc = None
         if self.k % 5 == 0:
             esc = EscSample(float(self.sim.voltage_v[0]), self.sim.current_a[0].copy(),
-                            self.sim.rpm[0].copy())
+                            self.sim.rpm[0].copy(), self.consumed_mah.copy())
         gps = None
         if self.k % 20 == 0:
             lat, lon = enu_to_latlon(tr[0], tr[1])
@@ -101,6 +102,7 @@ class Boat:
             self.server.tick_clock(self.wall_s)
             pwm = self.v.on_frame(self._frame())
             self.sim.step(pwm if pwm is not None else None, 2)
+            self.consumed_mah += self.sim.current_a[0] * (FRAME_US / 1e6) / 3.6  # A s -> mAh
             self._drain()
             self.k += 1
             self.wall_s += FRAME_US / 1e6
