@@ -6,7 +6,9 @@ roboboat-autopilot over real sockets, a pymavlink ground station (docs/failsafes
   STATUSTEXT; heartbeats back: "GCS Failsafe Cleared", the mode stays;
 - a mission leaving an inclusion fence: FENCE_ACTION's RTL before the boat is
   FENCE_MARGIN past the fence, and RTL ends within WP_RADIUS of the nearest rally point;
-- a small BATT_CAPACITY: the mission hits BATT_LOW_MAH and the boat returns home.
+- a small BATT_CAPACITY: the mission hits BATT_LOW_MAH and the boat returns home;
+- the simulator frozen (SIGSTOP) mid-mission: the autopilot says the link is lost, and
+  cleared when frames come back (SIGCONT), and carries on.
 Positions are the simulator's truth (truth.csv) at the autopilot's event times
 (events.jsonl), both on sim time."""
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import signal
 import time
 from pathlib import Path
 
@@ -200,3 +203,35 @@ def test_small_batt_capacity_hits_batt_low_mah_and_the_boat_returns_home(tmp_pat
     assert turned["x_m"] > 5.0  # it was on its way out
     assert math.hypot(*est) < WP_RADIUS_M
     assert math.hypot(end["x_m"], end["y_m"]) < WP_RADIUS_M + EKF_ERROR_M
+
+
+def test_simulator_frozen_the_autopilot_says_the_link_is_lost_and_recovers(tmp_path):
+    with ProcessGroup() as group:
+        stack = start_stack(group, tmp_path, [], realtime=False, speed=1.0)
+        link = connect_gcs(stack)
+        mission_to(link, 300.0, 0.0)
+        start_mission(link)
+        assert link.recv("MISSION_CURRENT", 10, lambda m: m.mission_state ==
+                         M.MISSION_STATE_ACTIVE) is not None
+        stack.sitl.signal(signal.SIGSTOP)  # no more frames, the process stays
+        t_stop = time.monotonic()
+        try:
+            said = link.wait_statustext("Sim link Failsafe", 5)
+            dt = time.monotonic() - t_stop
+            beat = link.recv("HEARTBEAT", 2)
+            status = link.recv("SYS_STATUS", 3)
+        finally:
+            stack.sitl.signal(signal.SIGCONT)
+        print(f"sim link: '{said}' {dt:.2f} s after the simulator froze")
+        assert said == "Sim link Failsafe: no sensor frames"
+        assert 1.4 < dt < 2.5  # the 1.5 s frame timeout, counted from the last frame
+        assert beat.system_status == M.MAV_STATE_CRITICAL
+        assert not status.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+        assert link.wait_statustext("Sim link Failsafe Cleared", 5) == \
+            "Sim link Failsafe Cleared"
+        assert link.recv("HEARTBEAT", 3, lambda m: m.system_status == M.MAV_STATE_ACTIVE
+                         and m.custom_mode == 10) is not None  # still flying its mission
+        link.close()
+    events = failsafe_events(tmp_path)
+    assert [(e["type"], e["active"]) for e in events[:2]] == [("sim_link", True),
+                                                              ("sim_link", False)]
