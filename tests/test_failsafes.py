@@ -21,6 +21,7 @@ from autopilot.planning.fence import (
     Polygon,
     areas_from_items,
 )
+from autopilot.planning.rally import rtl_destination
 from autopilot.vehicle.events import FailsafeChanged
 from autopilot.vehicle.failsafe.actions import Action, modes_to_try
 from autopilot.vehicle.failsafe.battery import BatteryFailsafe, BatteryLimits, Level
@@ -190,6 +191,20 @@ def test_a_circle_fence_smaller_than_its_margin_is_refused_at_arming():
     assert FenceConfig(CIRCLE, 30.0, 2.0, FenceAreas()).prearm_problem() is None
     assert FenceConfig(CIRCLE, 1.5, 2.0, FenceAreas()).prearm_problem() == \
         "Circle FENCE_MARGIN is greater than FENCE_RADIUS"
+
+
+# --- rally -----------------------------------------------------------------------------
+def test_rtl_goes_to_the_nearest_rally_point_unless_home_is_nearer_or_it_is_beyond_the_limit():
+    home, rally = (0.0, 0.0), [(100.0, 0.0), (30.0, 40.0)]
+    assert rtl_destination((40.0, 40.0), home, rally, 0.5, True) == (30.0, 40.0)
+    assert rtl_destination((90.0, 0.0), home, rally, 0.5, True) == (100.0, 0.0)
+    assert rtl_destination((10.0, 0.0), home, rally, 0.5, True) == home  # home nearer
+    assert rtl_destination((10.0, 0.0), home, rally, 0.5, False) == (30.0, 40.0)
+    assert rtl_destination((15.0, 20.0), home, rally, 0.5, True) == home  # a tie: home
+    far = [(2000.0, 0.0)]
+    assert rtl_destination((1400.0, 0.0), home, far, 0.5, True) == home  # 600 m > 0.5 km
+    assert rtl_destination((1400.0, 0.0), home, far, 0.0, True) == (2000.0, 0.0)  # no limit
+    assert rtl_destination((5.0, 5.0), home, [], 0.5, False) == home
 
 
 # --- on the in-process simulator -------------------------------------------------------

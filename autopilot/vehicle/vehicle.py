@@ -42,6 +42,7 @@ from autopilot.navigation.complementary import ComplementaryEstimator
 from autopilot.navigation.estimator import NavEstimator
 from autopilot.planning.breadcrumbs import Breadcrumbs
 from autopilot.planning.mission_executor import MissionSettings
+from autopilot.planning.rally import rtl_destination
 from autopilot.planning.transit import TransitSettings
 from autopilot.vehicle import settings
 from autopilot.vehicle.auto_plans import AutoPlans
@@ -247,16 +248,16 @@ class Vehicle(AutoPlans, OperatorCommands, FailsafeChecks):
     def rally_points_m(self) -> list[tuple[float, float]]:
         """The stored rally points (NAV_RALLY_POINT items) in the local frame."""
         return [self.local_m(i.lat_deg, i.lon_deg) for i in self.mission.items(MissionType.RALLY)
-                if i.command == Cmd.NAV_RALLY_POINT]
+                if i.command == Cmd.NAV_RALLY_POINT and (i.x, i.y) != (0, 0)]
 
     def rtl_target_m(self) -> tuple[float, float]:
-        """The nearest of home and the rally points (ArduRover's RTL destination); home
+        """Home or the nearest rally point, as AP_Rally chooses (planning/rally.py); home
         while there is no position estimate yet."""
         if self.state is None:
             return self.home_m
-        here = (self.state[0], self.state[1])
-        return min((self.home_m, *self.rally_points_m()),
-                   key=lambda p: math.hypot(p[0] - here[0], p[1] - here[1]))
+        return rtl_destination((self.state[0], self.state[1]), self.home_m,
+                               self.rally_points_m(), float(self.params["RALLY_LIMIT_KM"]),
+                               bool(int(self.params["RALLY_INCL_HOME"])))
 
     def nav_target_m(self) -> tuple[float, float] | None:
         """The point the active mode is making for (NAV_CONTROLLER_OUTPUT)."""
