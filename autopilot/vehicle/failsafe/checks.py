@@ -53,7 +53,7 @@ class FailsafeChecks:
         """A failsafe stands (HEARTBEAT system_status CRITICAL, as ArduRover's
         vehicle_system_status says for a triggered failsafe or a failsafed battery)."""
         return (self.gcs_failsafe.triggered or self.battery_failsafe.level > Level.NONE
-                or (self.fence_is_enabled() and self.fence.breaches != 0)
+                or self._fence_reported  # a breach acted on while armed, still standing
                 or self.thrusters_failsafe or self.sim_link_lost)
 
     def fence_is_enabled(self) -> bool:
