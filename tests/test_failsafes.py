@@ -165,6 +165,18 @@ def test_fence_items_become_areas_and_a_short_polygon_is_refused_naming_the_item
         areas_from_items([item(4, CMD_CIRCLE_INCLUSION, 0.0, 0, 0)], to_local)
 
 
+def test_a_fence_upload_that_does_not_describe_areas_is_refused_whole_naming_the_item():
+    from autopilot.mavlink.mission_store import FENCE, MissionItemError, MissionStore
+    store = MissionStore()
+    good = [dataclasses.replace(wp(i, x, y, command=M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                                   p1=4), mission_type=FENCE) for i, (x, y) in enumerate(SQUARE)]
+    store.replace(FENCE, good)
+    with pytest.raises(MissionItemError, match="fence item 0: polygon of 4 vertices") as err:
+        store.replace(FENCE, good[:3])
+    assert err.value.result == M.MAV_MISSION_ERROR
+    assert store.items(FENCE) == tuple(good)  # the stored fence is kept
+
+
 def test_monitor_reports_a_breach_once_counts_it_and_clears_back_inside():
     cfg = FenceConfig(POLYGON, 300.0, 2.0, FenceAreas((Polygon(SQUARE, True),)))
     mon = FenceMonitor()

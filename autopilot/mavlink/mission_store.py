@@ -14,7 +14,9 @@ MAV_AUTOPILOT_ARDUPILOTMEGA (docs/links.md#gcs-link):
   command except the few whose x/y are not coordinates (camera/gimbal; ArduPilot's
   AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT list), which pass through.
 - A new list is committed only whole: `replace` validates every item and the list,
-  and on any error keeps the old list untouched.
+  and on any error keeps the old list untouched. A fence list must describe areas
+  (a polygon's `param1` vertices in a row, circles with a radius), or it is refused with
+  MAV_MISSION_ERROR, as ArduPilot's fence loader refuses it (docs/failsafes.md#fence).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from autopilot.planning.fence import FenceError, areas_from_items
 
 M = mavlink  # short alias for the constants below
 
@@ -413,6 +417,11 @@ def validate_list(items: Sequence[MissionItem], mission_type: int, max_items: in
     for i, item in enumerate(items):
         _require(item.seq == i, M.MAV_MISSION_INVALID_SEQUENCE, f"item {i} has seq {item.seq}")
         validate_item(item, mission_type)
+    if mission_type == FENCE:  # polygons whole, circles with a radius (AC_PolyFence_loader)
+        try:
+            areas_from_items(items, lambda lat, lon: (lat, lon))
+        except FenceError as exc:
+            raise MissionItemError(M.MAV_MISSION_ERROR, str(exc)) from None
     for item in items:
         if item.command == M.MAV_CMD_DO_JUMP:
             target = int(item.param1)
