@@ -147,10 +147,12 @@ def test_mission_leaving_an_inclusion_fence_rtl_before_the_margin_to_the_nearest
         assert link.recv("FENCE_STATUS", 5, lambda m: m.breach_status == 0) is not None
         assert link.wait_statustext("Polygon fence breached", 120).startswith(
             "Polygon fence breached")
+        since = len(link.statustext)  # lockstep is fast: RTL may end while we look
         assert link.recv("FENCE_STATUS", 5, lambda m: m.breach_status == 1
                          and m.breach_type == M.FENCE_BREACH_BOUNDARY) is not None
         assert link.recv("HEARTBEAT", 3, lambda m: m.custom_mode == 11) is not None
-        assert link.wait_statustext("Reached destination", 120) == "Reached destination"
+        assert link.wait_statustext("Reached destination", 120, since) == \
+            "Reached destination"
         est = estimate(link)
         assert "Fence Failsafe Cleared" in texts(link)  # back inside on the way
         link.close()
@@ -183,10 +185,12 @@ def test_small_batt_capacity_hits_batt_low_mah_and_the_boat_returns_home(tmp_pat
         mission_to(link, 200.0, 0.0)
         start_mission(link)
         text = link.wait_statustext("Battery 1 is low", 180)
+        since = len(link.statustext)  # lockstep is fast: RTL may end while we look
         bat = link.recv("BATTERY_STATUS", 5)
         assert link.recv("HEARTBEAT", 3, lambda m: m.custom_mode == 11
                          and m.system_status == M.MAV_STATE_CRITICAL) is not None
-        assert link.wait_statustext("Reached destination", 180) == "Reached destination"
+        assert link.wait_statustext("Reached destination", 180, since) == \
+            "Reached destination"
         est = estimate(link)
         link.close()
     events = failsafe_events(tmp_path)
