@@ -42,6 +42,7 @@ from autopilot.navigation.complementary import ComplementaryEstimator
 from autopilot.navigation.estimator import NavEstimator
 from autopilot.planning.breadcrumbs import Breadcrumbs
 from autopilot.planning.mission_executor import MissionSettings
+from autopilot.planning.rally import rtl_destination
 from autopilot.planning.transit import TransitSettings
 from autopilot.vehicle import settings
 from autopilot.vehicle.auto_plans import AutoPlans
@@ -58,6 +59,7 @@ from autopilot.vehicle.events import (
     StatusText,
     ThrusterFailed,
 )
+from autopilot.vehicle.failsafe.checks import FailsafeChecks
 from autopilot.vehicle.manual import (
     Acro,
     Pilot,
@@ -102,7 +104,7 @@ class _NoMission:
         pass
 
 
-class Vehicle(AutoPlans, OperatorCommands):
+class Vehicle(AutoPlans, OperatorCommands, FailsafeChecks):
     """Modes, arming, plans and the control step of one RoboBoat."""
 
     def __init__(self, params: ParamStore, *, model: VehicleModel | None = None,
@@ -114,7 +116,9 @@ class Vehicle(AutoPlans, OperatorCommands):
         self.mission = mission if mission is not None else _NoMission()
         #: Thesis reproduction: thrusts are commanded directly (no ESC, no PWM).
         self.ideal_actuators = ideal_actuators
-        self.sim_alive = False  # set by the owner from the sim link (wall clock)
+        self._sim_alive = False  # set by the owner from the sim link (wall clock)
+        self._sim_seen = False  # frames have come at all (the sim link failsafe needs it)
+        self.sim_link_lost = False
         self.track: Trajectory | None = None
         self.plan_source: str | None = None  # "mission" | "track": the last upload
         self.frame: SensorFrame | None = None
@@ -156,8 +160,9 @@ class Vehicle(AutoPlans, OperatorCommands):
         self.breadcrumbs = Breadcrumbs(float(self.params["SRTL_ACCURACY"]),
                                        int(self.params["SRTL_POINTS"]))
         self.motor_test: MotorTest | None = None
-        #: DO_FENCE_ENABLE's last word (None: never given), for the fence.
+        #: DO_FENCE_ENABLE's last word (None: never given, or FENCE_ENABLE changed since)
         self.fence_enabled: bool | None = None
+        self._reset_failsafes()
         self._auto_pending: str | None = None  # "start" | "resume" at the next armed frame
         self._auto_stale = False  # the plan source changed since self.auto was built
         self._started = True  # the mode's behaviour has planned from a state
@@ -172,6 +177,17 @@ class Vehicle(AutoPlans, OperatorCommands):
     @property
     def mode(self) -> Mode:
         return self.modes.mode
+
+    @property
+    def sim_alive(self) -> bool:
+        """Frames arrive (the owner sets it from the sim link's wall-clock timeout)."""
+        return self._sim_alive
+
+    @sim_alive.setter
+    def sim_alive(self, alive: bool) -> None:
+        if alive != self._sim_alive or (alive and not self._sim_seen):
+            self.sim_link_changed(alive)
+        self._sim_alive = alive
 
     @property
     def armed(self) -> bool:
@@ -232,16 +248,16 @@ class Vehicle(AutoPlans, OperatorCommands):
     def rally_points_m(self) -> list[tuple[float, float]]:
         """The stored rally points (NAV_RALLY_POINT items) in the local frame."""
         return [self.local_m(i.lat_deg, i.lon_deg) for i in self.mission.items(MissionType.RALLY)
-                if i.command == Cmd.NAV_RALLY_POINT]
+                if i.command == Cmd.NAV_RALLY_POINT and (i.x, i.y) != (0, 0)]
 
     def rtl_target_m(self) -> tuple[float, float]:
-        """The nearest of home and the rally points (ArduRover's RTL destination); home
+        """Home or the nearest rally point, as AP_Rally chooses (planning/rally.py); home
         while there is no position estimate yet."""
         if self.state is None:
             return self.home_m
-        here = (self.state[0], self.state[1])
-        return min((self.home_m, *self.rally_points_m()),
-                   key=lambda p: math.hypot(p[0] - here[0], p[1] - here[1]))
+        return rtl_destination((self.state[0], self.state[1]), self.home_m,
+                               self.rally_points_m(), float(self.params["RALLY_LIMIT_KM"]),
+                               bool(int(self.params["RALLY_INCL_HOME"])))
 
     def nav_target_m(self) -> tuple[float, float] | None:
         """The point the active mode is making for (NAV_CONTROLLER_OUTPUT)."""
@@ -293,6 +309,8 @@ class Vehicle(AutoPlans, OperatorCommands):
                                   failed=self.failed_thrusters())
 
     def _on_param(self, name: str, _old: object, _new: object) -> None:
+        if name == "FENCE_ENABLE":
+            self.fence_enabled = None  # the parameter's word overrides DO_FENCE_ENABLE's
         if name in settings.NAV_PARAMS or name == "AHRS_EKF_TYPE":
             self.nav = None  # rebuilt from the new settings at the next frame
         ctrl = self.ctrl
@@ -331,6 +349,9 @@ class Vehicle(AutoPlans, OperatorCommands):
             return f"thrusters {sorted(i + 1 for i in failed)} unavailable"
         if self.motor_test is not None:
             return "motor test running"
+        problem = self.fence_prearm_problem()
+        if problem is not None:
+            return problem
         if self.mode == Mode.AUTO:
             problem = self.plan_problem()
             if problem is not None:
@@ -471,6 +492,7 @@ class Vehicle(AutoPlans, OperatorCommands):
             self.state = self._estimator.update(frame)
         else:
             self.state = frame.truth
+        self.frame_checks(t)
         if not self._answering or (self._last_answered_usec is not None
                                    and frame.time_usec <= self._last_answered_usec):
             return None
@@ -592,7 +614,8 @@ class Vehicle(AutoPlans, OperatorCommands):
         self.battery.update(esc, time_usec)
         if not self.armed or dt <= 0.0 or self.ideal_actuators:
             return
-        for i in self.monitor.update(self.last_pwm, esc.current_a, dt):
+        new = self.monitor.update(self.last_pwm, esc.current_a, dt)
+        for i in new:
             pwm, amps = float(self.last_pwm[i]), float(esc.current_a[i])
             self._events.append(ThrusterFailed(t_s, i + 1, pwm, amps))
             if self.log is not None:
@@ -603,6 +626,8 @@ class Vehicle(AutoPlans, OperatorCommands):
                             f"{amps:.2f} A; excluded from allocation")
             if self.ctrl is not None:
                 self.ctrl.set_failed(self.failed_thrusters())
+        if new:
+            self.thrusters_lost(new)
 
     def _set_home(self, frame: SensorFrame) -> None:
         g = frame.gps
