@@ -38,6 +38,7 @@ from autopilot.mavlink.gcs_link import GcsLink, parse_endpoint
 from autopilot.mavlink.server import VehicleServer
 from autopilot.mavlink.streams import SERIAL_EXTRA_OUT, SERIAL_UDP_OUT
 from autopilot.sim_client import SimClient
+from autopilot.sim_params import SimParamRelay, sim_param_specs
 from autopilot.vehicle.control_log import ControlLog
 from links import gcs as gcs_link
 from links import sim as sim_link
@@ -105,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     n, outs = args.instance, ends.udp_outs
     try:
         params = ParamStore.from_table(persist_path=args.params_file,
-                                       defaults={"SYSID_THISMAV": gcs_link.sysid_for(n)})
+                                       defaults={"SYSID_THISMAV": gcs_link.sysid_for(n)},
+                                       extra_specs=sim_param_specs())
     except (ParamTableError, ParamFileError, ParamRangeError) as exc:
         print(f"roboboat-autopilot: {exc}", file=sys.stderr)
         return 2
@@ -129,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             tmp.cleanup()
         return 2
     sim = SimClient(args.sim_host, ends.sim_port, sysid=sysid)
+    relay = SimParamRelay(params, sim, server.vehicle.statustext)
 
     stop: list[str] = []
     signal.signal(signal.SIGTERM, lambda s, _f: stop.append(signal.Signals(s).name))
@@ -137,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
           f"udp_out={','.join(f'{h}:{p}' for h, p in outs) or '-'} "
           f"ftp={'on' if server.ftp is not None else 'off'} sysid={sysid}", flush=True)
     try:
-        run_loop(server, sim, gcs, log, stop)
+        run_loop(server, sim, gcs, log, stop, relay)
     finally:
         if log is not None:
             log.close()
@@ -152,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run_loop(server: VehicleServer, sim: SimClient, gcs: GcsLink, log: ControlLog | None,
-             stop: list[str]) -> None:
+             stop: list[str], relay: SimParamRelay | None = None) -> None:
     """select() over all sockets; frames first (lockstep latency), then GCS, then timers."""
     next_tick = next_flush = 0.0
     vehicle = server.vehicle
@@ -176,6 +179,8 @@ def run_loop(server: VehicleServer, sim: SimClient, gcs: GcsLink, log: ControlLo
             vehicle.sim_alive = sim.alive(now, SIM_ALIVE_TIMEOUT_S)
             server.comm_errors = gcs.bad_packets
             sim.tick(now)
+            if relay is not None:
+                relay.tick(now)
             gcs.broadcast(server.tick(now))
             send_streams(server, gcs, now)
         events = server.take_broadcasts()

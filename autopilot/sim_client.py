@@ -13,6 +13,10 @@ deterministic lockstep run, the simulator sends them before the later of the pai
 in the same datagram). HIL_STATE_QUATERNION (ground truth for display) is not used by
 the loop. Re-sent frames (lockstep waiting at t = 0) complete again with the same
 time; the vehicle decides whether to answer (only once per time).
+
+SIM_* parameters (links.sim_params): `send_param_set` / `request_param_list` go to the
+simulator; its PARAM_VALUE answers collect in `param_values` (autopilot.sim_params
+relays them into the parameter store; docs/injection.md#parameters).
 """
 
 from __future__ import annotations
@@ -72,6 +76,8 @@ class SimClient:
         self.last_rx_wall_s: float | None = None
         self.bad_packets = 0
         self.frames_received = 0
+        #: (name, value) of the simulator's PARAM_VALUE answers, oldest first
+        self.param_values: list[tuple[str, float]] = []
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -88,6 +94,17 @@ class SimClient:
 
     def send_actuators(self, time_usec: int, pwm_us: np.ndarray | None, armed: bool) -> None:
         self._send(actuator_message(time_usec, pwm_us, armed))
+
+    def send_param_set(self, name: str, value: float, is_int: bool) -> None:
+        """Forward a SIM_* PARAM_SET to the simulator (integers C-cast)."""
+        self._send(M.MAVLink_param_set_message(
+            sim_link.SITL_SYSID, sim_link.SITL_COMPID, name.encode("ascii"), float(value),
+            M.MAV_PARAM_TYPE_INT32 if is_int else M.MAV_PARAM_TYPE_REAL32))
+
+    def request_param_list(self) -> None:
+        """Ask the simulator for every SIM_* value it applies."""
+        self._send(M.MAVLink_param_request_list_message(sim_link.SITL_SYSID,
+                                                        sim_link.SITL_COMPID))
 
     def tick(self, now_s: float) -> None:
         """HEARTBEAT at 1 Hz wall clock (also how the simulator learns our address)."""
@@ -146,6 +163,11 @@ class SimClient:
                                msg.vn * 0.01, msg.ve * 0.01, int(msg.fix_type),
                                msg.eph * 0.01 if msg.eph != 0xFFFF else float("nan"),
                                (yaw % 36000) * 0.01 if yaw else float("nan"))
+        elif kind == "PARAM_VALUE":
+            pid = msg.param_id
+            if isinstance(pid, bytes):
+                pid = pid.decode("ascii", errors="replace")
+            self.param_values.append((str(pid).split("\x00", 1)[0], float(msg.param_value)))
         elif kind == "BAD_DATA":
             self.bad_packets += 1
         return None

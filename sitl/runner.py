@@ -40,12 +40,14 @@ from pathlib import Path
 import numpy as np
 
 from links.sim import N_THRUSTERS, NEUTRAL_PWM_US
+from links.sim_params import SIM_PARAM_NAMES, SIM_PARAMS
 from sitl.options import SitlOptions
 from sitl.sensor_faults import GpsFaultSchedule
 from sitl.sensors import SensorSuite, sample_truth
-from sitl.sim_link import EscSample, Frame, SimLink
+from sitl.sim_link import EscSample, Frame, ParamRequest, SimLink
+from sitl.sim_params import SimParams
 from sitl.simulator import Simulator
-from sitl.state_index import DISTURBANCE, State, Supply
+from sitl.state_index import DISTURBANCE, WATER_CURRENT, WIND, State, Supply
 from sitl.thrust_curve import load_t200_table
 from sitl.truth_log import TruthLog
 from sitl.vessel import VesselFileError, load_vessel
@@ -92,6 +94,7 @@ class SitlRunner:
             X[0, State.U], X[0, State.V], X[0, State.R] = u0, v0, r0
         self.sensors = SensorSuite(opt.noise, opt.home, opt.seed)
         self.gps_faults = GpsFaultSchedule(opt.gps_faults)
+        self.params = SimParams(self.sim, self.sensors, opt.seed)
         self.nsub = opt.physics_hz // opt.frame_hz
         self.frame_us = 1_000_000 // opt.frame_hz
         self.frame_dt_s = self.frame_us * 1e-6
@@ -136,6 +139,8 @@ class SitlRunner:
             what = ("no fix" if fault.offset_ne_m is None
                     else f"offset {fault.offset_ne_m[0]:g} m N, {fault.offset_ne_m[1]:g} m E")
             self._event(f"{fault.kind}_{change}", f"{what} for {fault.duration_s:g} s")
+        if not self.params.gps_enabled:  # SIM_GPS1_ENABLE 0 wins over the schedule
+            self.sensors.set_gps_outage(True)
         truth = sample_truth(self.sim, t_us)
         f = Frame(truth, self.sensors.imu(truth))
         if self._gps.due(t_us):
@@ -158,13 +163,49 @@ class SitlRunner:
     def _apply_due_faults(self, t_s: float) -> None:
         while self._faults and t_s >= self._faults[0].at_s - 1e-9:
             fs = self._faults.pop(0)
-            self.sim.set_fault(fs.thruster - 1, fs.mode, fs.value)
+            self.params.fault(fs.thruster, fs.mode, fs.value)
             detail = f"thruster {fs.thruster} {fs.mode}" + (
                 f" {fs.value:g}" if fs.value is not None else "")
             log.info("t=%.3f s: fault: %s", t_s, detail)
             if self.tlog:
                 self.tlog.event(t_s, "fault", detail, thruster=fs.thruster, mode=fs.mode,
                                 value=fs.value)
+
+    # ---- SIM_* parameters (docs/injection.md#parameters) ---------------------------
+    def serve_params(self) -> None:
+        """Answer the SIM_* messages queued by the link: a set is applied now (at a frame
+        boundary) and answered with the value in force, the old one when refused."""
+        requests, self.link.param_requests = self.link.param_requests, []
+        out = []
+        for req in requests:
+            if req.kind == "list":
+                out += [self._param_value(n) for n in SIM_PARAM_NAMES]
+                continue
+            name = self._param_name(req)
+            if name is None:
+                continue  # not ours: no answer, as ArduPilot stays silent on unknown ids
+            if req.kind == "set":
+                old = self.params.values[name]
+                why = self.params.set(name, req.value)
+                if why is not None:
+                    self._event("sim_param_refused", why, name=name, value=req.value)
+                elif self.params.values[name] != old:
+                    self._event("sim_param", f"{name} = {self.params.values[name]:g} "
+                                f"(was {old:g})", name=name, value=self.params.values[name],
+                                old=old)
+            out.append(self._param_value(name))
+        if out:
+            self.link.send(out)
+
+    def _param_name(self, req: ParamRequest) -> str | None:
+        if req.kind == "read" and req.index >= 0:
+            return SIM_PARAM_NAMES[req.index] if req.index < len(SIM_PARAM_NAMES) else None
+        return req.name if req.name in SIM_PARAMS else None
+
+    def _param_value(self, name: str):
+        return self.link.encode_param_value(name, self.params.values[name],
+                                            SIM_PARAM_NAMES.index(name), len(SIM_PARAM_NAMES),
+                                            SIM_PARAMS[name].type == "int")
 
     def _on_first_command(self, pwm: np.ndarray) -> None:
         t = self.sim.t_s
@@ -183,9 +224,11 @@ class SitlRunner:
         if self.tlog:
             self.tlog.append(self.t_us * 1e-6, self._planar, sim.thrust_n[0],
                              sim.U[0, DISTURBANCE], float(sim.voltage_v[0]),
-                             float(sim.supply[0, Supply.CURRENT_A]), self.frame_pwm)
+                             float(sim.supply[0, Supply.CURRENT_A]), self.frame_pwm,
+                             np.concatenate((sim.U[0, WIND], sim.U[0, WATER_CURRENT])))
         self.esc_mah += sim.current_a[0] * (self.frame_dt_s / 3.6)  # A*s -> mAh
         self.k += 1
+        self.serve_params()  # applied from this frame on: the next truth row shows it
         self._build_frame()
         self._send_frame()
         if self.opt.duration_s is not None and self.t_us * 1e-6 >= self.opt.duration_s - 1e-9:
@@ -257,7 +300,10 @@ class SitlRunner:
                 next_resend = now + RESEND_PERIOD_S
             self._maybe_status(now)
             if link.wait(min(_WAIT_SLICE_S, next_resend - now)):
-                for m in link.poll():
+                msgs = link.poll()
+                if self.first_actuator_t_s is None:
+                    self.serve_params()  # at t = 0: before the first step, deterministic
+                for m in msgs:
                     if self.first_actuator_t_s is None and m.time_usec == self.t_us:
                         self.mode = "lockstep"
                         self.step_frame(m.pwm_us, m.armed)

@@ -15,7 +15,9 @@ HIL_SENSOR has already received everything else stamped with the same time_usec.
 MAVLink message per datagram (what mavutil and every ground station expect).
 
 In: HIL_ACTUATOR_CONTROLS (controls[0..3] -> PWM by `links.sim.control_to_pwm`, the
-mode's armed bit, the lockstep flag); HEARTBEAT (liveness, peer address). Anything else,
+mode's armed bit, the lockstep flag); HEARTBEAT (liveness, peer address); PARAM_SET,
+PARAM_REQUEST_READ and PARAM_REQUEST_LIST for the SIM_* parameters (`links.sim_params`),
+queued in `param_requests` for the runner, answered with `encode_param_value`. Anything else,
 or anything that does not decode (bad prefix, CRC, truncated), is dropped and counted; a
 datagram never leaves parser state behind for the next one.
 
@@ -58,6 +60,9 @@ ESC_TEMPERATURE_DEGC = 25
 _MSG_ACTUATORS = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 _MSG_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 _MSG_BAD = mavlink.MAVLINK_MSG_ID_BAD_DATA
+_MSG_PARAMS = {mavlink.MAVLINK_MSG_ID_PARAM_SET: "set",
+               mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ: "read",
+               mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: "list"}
 _NAN_COV = [math.nan] + [0.0] * 20  # covariance unknown (MAVLink: first element NaN)
 
 
@@ -69,6 +74,16 @@ class ActuatorMessage:
     pwm_us: np.ndarray  # (4,) [us]; neutral when disarmed or the control is not finite
     armed: bool
     lockstep: bool
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequest:
+    """A SIM_* parameter message from the autopilot: kind "set" | "read" | "list"."""
+
+    kind: str
+    name: str = ""
+    value: float = math.nan
+    index: int = -1
 
 
 @dataclass(slots=True)
@@ -101,6 +116,7 @@ class LinkCounters:
     datagrams: int = 0
     actuator: int = 0
     heartbeat: int = 0
+    param: int = 0
     malformed: int = 0  # did not decode: bad prefix, CRC, length, truncated
     unexpected: int = 0  # decoded but not a message the sim link takes
     stale: int = 0  # actuator message not answering the awaited frame (counted by caller)
@@ -109,8 +125,9 @@ class LinkCounters:
     unexpected_types: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("datagrams", "actuator", "heartbeat", "malformed",
-                                              "unexpected", "stale", "sent", "send_errors")} | {
+        return {k: getattr(self, k) for k in ("datagrams", "actuator", "heartbeat", "param",
+                                              "malformed", "unexpected", "stale", "sent",
+                                              "send_errors")} | {
             "unexpected_types": dict(self.unexpected_types)}
 
 
@@ -158,6 +175,8 @@ class SimLink:
         self._rx.robust_parsing = True
         self.peer: tuple[str, int] | None = None
         self.peer_changes = 0
+        #: SIM_* parameter messages received, oldest first; the runner takes them
+        self.param_requests: list[ParamRequest] = []
         self.counters = LinkCounters()
 
     @property
@@ -218,6 +237,13 @@ class SimLink:
                                            armed, bool(m.flags & LOCKSTEP_FLAG)))
             elif mid == _MSG_HEARTBEAT:
                 c.heartbeat += 1
+            elif mid in _MSG_PARAMS:
+                c.param += 1
+                kind = _MSG_PARAMS[mid]
+                name = "" if kind == "list" else _param_id(m.param_id)
+                self.param_requests.append(ParamRequest(
+                    kind, name, float(m.param_value) if kind == "set" else math.nan,
+                    int(m.param_index) if kind == "read" else -1))
             else:
                 c.unexpected += 1
                 name = m.get_type()
@@ -278,6 +304,14 @@ class SimLink:
             imu.pressure_alt_m, imu.temperature_degc, HIL_SENSOR_FIELDS, 0))
         return msgs
 
+    def encode_param_value(self, name: str, value: float, index: int, count: int,
+                           is_int: bool) -> mavlink.MAVLink_param_value_message:
+        """PARAM_VALUE of a SIM_* parameter (integers C-cast, as the autopilot's own)."""
+        return self._mav.param_value_encode(
+            name.encode("ascii"), float(value),
+            mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32,
+            count, index)
+
     def send(self, msgs: list[mavlink.MAVLink_message]) -> bool:
         """Send messages to the peer (one datagram each); False if no peer is known yet."""
         if self.peer is None:
@@ -292,6 +326,12 @@ class SimLink:
             except OSError:  # peer socket gone (ICMP) or buffer full: telemetry may drop
                 self.counters.send_errors += 1
         return True
+
+
+def _param_id(raw: bytes | str) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0]
 
 
 def _u16(x: float) -> int:

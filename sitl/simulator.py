@@ -13,6 +13,7 @@ nu = (u, v, w [m/s]; p, q, r [rad/s]) body FLU about G.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,6 +127,8 @@ class Simulator:
         self.supply[:, Supply.FIXED_VOLTAGE_V] = (fixed_voltage_v if fixed_voltage_v is not None
                                                   else 0.0)
         self._outside = np.zeros(n_boats, dtype=bool)
+        #: SIM_WIND_TURB's gust, t -> (vx, vy) [m/s] ENU added to the wind (sitl.sim_params)
+        self.wind_gust: Callable[[float], np.ndarray] | None = None
         self.fit_excursions = np.zeros(n_boats, dtype=np.int64)
 
     def _equilibrium_heave(self) -> float:
@@ -144,6 +147,17 @@ class Simulator:
             return dx[State.W]
 
         return brentq(wdot, -0.05, 0.05, xtol=1e-12)
+
+    @property
+    def capacity_ah(self) -> float:
+        """The pack's capacity [Ah] the battery model drains."""
+        return float(self._bat[0])
+
+    @capacity_ah.setter
+    def capacity_ah(self, value: float) -> None:
+        if not value > 0.0:
+            raise ValueError(f"capacity must be > 0 Ah, got {value}")
+        self._bat = (float(value), *self._bat[1:])
 
     # ---- faults -------------------------------------------------------------------
     def set_fault(self, thruster: int, mode: str, value: float | None = None,
@@ -173,6 +187,8 @@ class Simulator:
         vw = self.environment.wind.velocity(t_s)
         self.U[:, WATER_CURRENT] = vc
         self.U[:, WIND] = vw
+        if self.wind_gust is not None:
+            self.U[:, WIND] += self.wind_gust(t_s)
         self.U[:, DISTURBANCE] = self.disturbance.force(t_s)
 
     def step(self, command: np.ndarray | None = None, n_substeps: int = 1) -> np.ndarray:

@@ -4,7 +4,8 @@ Row semantics copy rehearsal/offline.py so the rehearsal can merge truth.csv wit
 autopilot's control.csv on t_s into a `rehearsal.runlog.RunLog`: the row at t holds the
 planar truth of the state sent in the frame stamped t (x, y, psi, vx, vy, r), then what
 happened over the step from t: thrust after it (f1..f4), the disturbance force applied
-over it, supply voltage and total ESC current after it, and the PWM applied over it.
+over it, supply voltage and total ESC current after it, the PWM applied over it, and
+the wind and water current (ENU velocity, gust included) applied over it.
 t_s is written with 6 decimals (exactly the frame's time_usec); the rest with 9
 significant digits, like RunLog.save_csv.
 
@@ -23,6 +24,7 @@ COLUMNS: tuple[str, ...] = (
     "t_s", "x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "r_radps",
     "f1_n", "f2_n", "f3_n", "f4_n", "fdx_n", "fdy_n", "voltage_v", "current_a",
     "pwm1_us", "pwm2_us", "pwm3_us", "pwm4_us",
+    "wind_vx_mps", "wind_vy_mps", "current_vx_mps", "current_vy_mps",
 )
 IDX = {c: i for i, c in enumerate(COLUMNS)}
 _FMT = ",".join(["%.6f"] + ["%.9g"] * (len(COLUMNS) - 1))
@@ -47,7 +49,7 @@ class TruthLog:
 
     def append(self, t_s: float, planar: np.ndarray, thrust_n: np.ndarray,
                disturbance_n: np.ndarray, voltage_v: float, current_a: float,
-               pwm_us: np.ndarray) -> None:
+               pwm_us: np.ndarray, flows: np.ndarray | None = None) -> None:
         r = self._buf[self._n]
         r[0] = t_s
         r[1:7] = planar
@@ -56,6 +58,7 @@ class TruthLog:
         r[13] = voltage_v
         r[14] = current_a
         r[15:19] = pwm_us
+        r[19:23] = 0.0 if flows is None else flows
         self._n += 1
         self.rows += 1
         if self._n == self._buf.shape[0]:

@@ -188,13 +188,16 @@ class ParamStore:
     def from_table(
         cls, table_path: Path | str = DEFAULT_TABLE_PATH, persist_path: Path | str | None = None,
         defaults: dict[str, ParamValue] | None = None,
+        extra_specs: list[ParamSpec] | None = None,
     ) -> ParamStore:
         """Load the table file and the persisted values (if the file exists).
+
+        `extra_specs` join the table (the simulator's SIM_* parameters, autopilot.sim_params).
 
         `defaults` replaces table defaults for this store (e.g. SYSID_THISMAV of instance
         N); a persisted value still wins. A name or value the table refuses raises
         ParamRangeError / UnknownParamError."""
-        specs = load_param_table(table_path)
+        specs = load_param_table(table_path) + list(extra_specs or [])
         if defaults:
             by_name = {s.name: s for s in specs}
             for name, value in defaults.items():
