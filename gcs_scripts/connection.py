@@ -77,6 +77,8 @@ class Link:
     on_statustext: Callable[[StatusText], None] | None = None
     _ftp_replies: list[tuple[int, int, bytes]] = field(default_factory=list)
     _next_beat_s: float = 0.0
+    #: a GCS gone quiet (a rehearsal's scripted GCS loss): no heartbeats while set
+    silent: bool = False
 
     def __post_init__(self) -> None:
         self.conn.message_hooks.append(self._hook)
@@ -110,7 +112,7 @@ class Link:
         """Our GCS heartbeat at 1 Hz while we wait: a vehicle with a GCS-loss failsafe
         must not think we left."""
         now = time.monotonic()
-        if now >= self._next_beat_s:
+        if now >= self._next_beat_s and not self.silent:
             self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             self._next_beat_s = now + 1.0
 

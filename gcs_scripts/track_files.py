@@ -21,8 +21,10 @@ from links.gcs import ACTIVE_TRACK_PATH as ACTIVE_TRACK_PATH  # where the vehicl
 # A scenario file's top-level keys (rehearsal/scenario.py reads them with this list).
 # Defined here, the lower layer, because the tools that upload a scenario as its track
 # must tell a scenario from a track file too.
+#: Tables only a rehearsal reads (docs/injection.md#incidents): never uploaded.
+REHEARSAL_KEYS = ("incident", "setup")
 SCENARIO_KEYS = ("name", "description", "track", "heading", "environment", "vessel",
-                 "design", "gains", "thesis_results")
+                 "design", "gains", "thesis_results", *REHEARSAL_KEYS)
 # keys only a scenario has: a file with one of them and no `shape` is a scenario even
 # when its `track` key is misspelt, so the scenario reader names the misspelt key
 _SCENARIO_ONLY_KEYS = ("track", "environment", "vessel", "design", "gains", "thesis_results")
@@ -67,18 +69,28 @@ def is_scenario(path: Path | str) -> bool:
     return is_scenario_table(read_toml(path, TrackFileError))
 
 
+def without_rehearsal_tables(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """A track or scenario table without its [[incident]] / [setup] tables."""
+    return {k: v for k, v in doc.items() if k not in REHEARSAL_KEYS}
+
+
 def track_text_for(path: Path | str) -> str:
     """The text to upload for a track or scenario file; raises TrackFileError/ValueError
     naming the file and field when it would not load on the vehicle."""
     path = Path(path)
     doc = read_toml(path, TrackFileError)
     if not is_scenario_table(doc):
+        if any(k in doc for k in REHEARSAL_KEYS):  # the vehicle reads the track alone
+            doc = without_rehearsal_tables(doc)
+            text = dump_track_toml(doc)
+            track_from_table(parse_toml(text, str(path), TrackFileError), str(path))
+            return text
         track_from_table(doc, str(path))  # validate: the same check the vehicle makes
         return path.read_text(encoding="utf-8")
     scenario = Table(doc, str(path), error=TrackFileError)
     scenario.check_keys(SCENARIO_KEYS)
     track_path = (path.parent / scenario.text("track")).resolve()
-    table = read_toml(track_path, TrackFileError)
+    table = without_rehearsal_tables(read_toml(track_path, TrackFileError))
     if "heading" in doc:
         table["heading"] = doc["heading"]
     vessel = scenario.table("vessel", optional=True)

@@ -12,18 +12,20 @@ import logging
 import time
 from dataclasses import dataclass, field
 
-from gcs_scripts.connection import Link
+from gcs_scripts.connection import Link, M
 from gcs_scripts.mission_files import read_mission_file
 from gcs_scripts.mission_transfer import upload_items
 from gcs_scripts.monitor import MonitorResult, monitor
-from gcs_scripts.param import list_params, set_param
+from gcs_scripts.param import list_params, read_all, set_param
 from gcs_scripts.track_files import ACTIVE_TRACK_PATH, track_text_for
 from rehearsal.errors import RehearsalError
+from rehearsal.incidents import IncidentPlayer, fence_items, rally_items
 from rehearsal.mission import OPTIONAL_PARAMS, Mission
 from rehearsal.navigation import nav_params
 from rehearsal.scenario import Scenario, autopilot_params
 from rehearsal.stack import STARTUP_TIMEOUT_S, Stack
 from sitl.sensor_profiles import SensorProfile
+from sitl.sensors import Home
 
 log = logging.getLogger("roboboat.rehearse")
 
@@ -37,6 +39,7 @@ class Flight:
     monitor: MonitorResult
     armed_wall_s: float  # perf_counter() at arming: the plan's wall time starts here
     params_unknown: list[str] = field(default_factory=list)  # optional, not on the vehicle
+    incidents: list[dict] = field(default_factory=list)  # what the player did, and when
 
 
 def set_scenario_params(link: Link, scn: Scenario,
@@ -88,6 +91,7 @@ def fly(link: Link, stack: Stack, mission: Mission, *, duration_s: float | None,
         unknown = (set_scenario_params(link, mission.scenario, sensors) if mission.scenario
                    else set_params(link, nav_params(sensors) if sensors is not None else {}))
         upload(link, mission)
+        player = set_up_incidents(link, mission)
         # pre-arm first: a waypoint mission needs the home position (first GPS fix)
         if not link.wait_ready_to_arm(STARTUP_TIMEOUT_S):
             stack.check_alive()
@@ -103,6 +107,8 @@ def fly(link: Link, stack: Stack, mission: Mission, *, duration_s: float | None,
                 clock["now_s"] = msg.time_boot_ms / 1000.0
                 if clock["armed_s"] is None:
                     clock["armed_s"] = clock["now_s"]
+            if player is not None:
+                player.on_message(msg, clock["now_s"], clock["armed_s"])
 
         def stop() -> bool:
             stack.check_alive()
@@ -115,4 +121,23 @@ def fly(link: Link, stack: Stack, mission: Mission, *, duration_s: float | None,
         mon = monitor(link, timeout_s, progress=progress, stop=stop,
                       stop_on_complete=duration_s is None, duration_s=duration_s,
                       on_message=on_message)
-    return Flight(mon, armed_wall, unknown)
+        if player is not None:
+            link.silent = False  # a GCS silence never outlives the flight
+    return Flight(mon, armed_wall, unknown, player.records if player is not None else [])
+
+
+def set_up_incidents(link: Link, mission: Mission, home: Home | None = None
+                     ) -> IncidentPlayer | None:
+    """The mission's [setup] (parameters, fence, rally points) before arming, and the
+    player of its [[incident]] tables (None without any); docs/injection.md#incidents."""
+    setup, home = mission.setup, home or Home()
+    if setup.params:
+        set_params(link, setup.params)
+    if setup.fence_m:
+        upload_items(link, fence_items(setup, home), M.MAV_MISSION_TYPE_FENCE)
+    if setup.rally_m:
+        upload_items(link, rally_items(setup, home), M.MAV_MISSION_TYPE_RALLY)
+    if not mission.incidents:
+        return None
+    values = {name: value for name, (value, _t) in read_all(link).items()}
+    return IncidentPlayer(link, mission.incidents, values)

@@ -16,7 +16,7 @@ matplotlib: ≈ 0.5 s more before a bad option could be reported).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -25,7 +25,8 @@ from autopilot.core.trajectory import Trajectory
 from autopilot.planning.tracks import track_from_table
 from datafile.toml_fields import read_toml
 from gcs_scripts.mission_files import read_mission_file
-from gcs_scripts.track_files import is_scenario_table
+from gcs_scripts.track_files import is_scenario_table, without_rehearsal_tables
+from rehearsal.incidents import Incident, Setup, load_incidents
 from rehearsal.scenario import Scenario, load_scenario
 from sitl.environment import Flow
 from sitl.frames import body_velocity_for
@@ -57,6 +58,8 @@ class Mission:
     scenario: Scenario | None = None
     trajectory: Trajectory | None = None  # scenario / track: the reference flown
     seed: int = 0
+    incidents: tuple[Incident, ...] = ()  # [[incident]] tables (rehearsal.incidents)
+    setup: Setup = field(default_factory=Setup)
 
     @property
     def duration_s(self) -> float | None:
@@ -73,11 +76,13 @@ def load_mission(path: Path | str) -> Mission:
         read_mission_file(path)
         return Mission(path, "waypoints", path.stem)
     doc = read_toml(path)
+    incidents, setup = load_incidents(doc, str(path))
     if is_scenario_table(doc):
         scn = load_scenario(path)
-        return Mission(path, "scenario", scn.name, scn, scn.trajectory, scn.seed)
-    traj = track_from_table(doc, str(path))
-    return Mission(path, "track", traj.name or path.stem, None, traj, 0)
+        return Mission(path, "scenario", scn.name, scn, scn.trajectory, scn.seed, incidents,
+                       setup)
+    traj = track_from_table(without_rehearsal_tables(doc), str(path))
+    return Mission(path, "track", traj.name or path.stem, None, traj, 0, incidents, setup)
 
 
 def initial_pose(scn: Scenario | SimpleNamespace) -> tuple[float, float, float, float,

@@ -80,6 +80,7 @@ def write_report(out: Path, mission: Mission, metrics: dict, runlog: RunLog,
     if scn is not None and feasibility is not None:
         write_outputs(RunResult(scn, False, metrics["seed"], metrics, runlog, feasibility,
                                 events, statustext), out, figures=figures)
+        add_incident_events(out / "events.json", metrics.get("incidents", []))
         return
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
@@ -87,9 +88,28 @@ def write_report(out: Path, mission: Mission, metrics: dict, runlog: RunLog,
     rows = [{"t_s": e.t_s, "kind": e.kind, "detail": e.detail} for e in events]
     rows += [{"t_s": t, "kind": "statustext", "detail": text} for t, text in statustext]
     (out / "events.json").write_text(json.dumps(rows, indent=1) + "\n")
+    add_incident_events(out / "events.json", metrics.get("incidents", []))
     title = f"{mission.name} (T200, MAVLink rehearsal)"
     if figures:
         write_figures(runlog, out, title)
     (out / "report.md").write_text(f"# {title}\n\n{mission.path}\n\n"
                                    + row_table(mission.name, metrics, None)
                                    + navigation_lines(metrics))
+
+
+def add_incident_events(events_json: Path, incidents: list[dict]) -> None:
+    """The played incidents as events.json rows {t_s, kind "incident", what, detail},
+    in time order with the rest (docs/injection.md#report)."""
+    if not incidents:
+        return
+    rows = json.loads(events_json.read_text())
+    for rec in incidents:
+        detail = rec["detail"]
+        if rec.get("applied_t_s") is not None:
+            detail += f" (applied by the sitl at t = {rec['applied_t_s']:g} s)"
+        if rec.get("refused"):
+            detail += f" (refused: {rec['refused']})"
+        rows.append({"t_s": rec.get("applied_t_s", rec["t_s"]), "kind": "incident",
+                     "what": rec["what"], "phase": rec["phase"], "detail": detail})
+    rows.sort(key=lambda r: (r.get("t_s") is None, r.get("t_s") or 0.0))
+    events_json.write_text(json.dumps(rows, indent=1) + "\n")

@@ -31,7 +31,8 @@ from links.gcs import MAX_INSTANCE
 from rehearsal.errors import RehearsalError
 from rehearsal.fleet import is_fleet_file, load_fleet, rehearse_fleet, summary_lines
 from rehearsal.fly import fly
-from rehearsal.merge import CONTROL_HZ, merge_logs, read_statustext
+from rehearsal.incidents import with_applied_times
+from rehearsal.merge import CONTROL_HZ, merge_logs, read_json, read_statustext
 from rehearsal.mission import Mission, load_mission, sensors_for, sitl_args
 from rehearsal.processes import ProcessGroup
 from rehearsal.runlog import RunLog
@@ -119,6 +120,9 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                                     exit_codes=exit_codes, flight=mon,
                                     params_unknown=flight.params_unknown, sensors=profile)
         metrics["rehearsal"] |= {"instance": instance, "sysid": sysid}
+        if mission.incidents:
+            metrics["incidents"] = with_applied_times(
+                flight.incidents, read_json(log_dir / "sitl" / "events.json", []))
         write_report(folder, mission, metrics, runlog, statustext, feasibility, figures)
     return RehearsalResult(mission, metrics, runlog, mon, exit_codes, statustext)
 
