@@ -22,6 +22,7 @@ import shlex
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,7 +38,7 @@ from rehearsal.mission import Mission, load_mission, sensors_for, sitl_args
 from rehearsal.processes import ProcessGroup
 from rehearsal.runlog import RunLog
 from rehearsal.scenario import ScenarioError
-from rehearsal.stack import connect_gcs, start_stack
+from rehearsal.stack import Stack, connect_gcs, start_stack
 from rehearsal.staging import staged_output
 from sitl.sensor_profiles import load_sensor_profile
 
@@ -58,8 +59,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
              speed: float = 1.0, seed: int | None = None, duration_s: float | None = None,
              progress: bool = False, timeout_s: float | None = None,
              figures: bool = True, extra_sitl_args: list[str] | None = None,
-             instance: int | None = None, sensors: str | None = None
-             ) -> RehearsalResult:
+             instance: int | None = None, sensors: str | None = None,
+             on_stack: Callable[[Stack], None] | None = None) -> RehearsalResult:
     """Run MISSION through both processes and write the report folder `out`.
 
     extra_sitl_args are appended to the simulator's command line (they win over what the
@@ -68,6 +69,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
     sensors: the sensor profile (sitl/data/sensors.toml) the boat flies on, through its
     EKF; by default thesis scenarios fly on truth (the reproduction), everything else on
     rehearsal.mission.DEFAULT_SENSORS.
+    on_stack(stack) runs once both programs are up and connected, before the flight (a
+    second ground station joins there, e.g. MAVProxy setting SIM_* mid-mission).
     """
     mission = load_mission(mission_path)
     sensor_name = sensors_for(mission, sensors)
@@ -91,6 +94,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                                 instance=instance)
             link = connect_gcs(stack)
             sysid = link.target_system
+            if on_stack is not None:
+                on_stack(stack)
             try:
                 flight = fly(link, stack, mission, duration_s=sitl_stop_s, timeout_s=timeout_s,
                              progress=progress, realtime=realtime, sensors=profile)
