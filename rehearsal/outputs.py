@@ -16,6 +16,7 @@ import numpy as np
 from autopilot.core.vehicle_model import load_vehicle_model
 from autopilot.planning.feasibility import Feasibility
 from gcs_scripts.monitor import MonitorResult
+from rehearsal.incidents import incident_lines
 from rehearsal.merge import CONTROL_HZ, failed_thrusters, read_events, read_json
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import Mission
@@ -81,6 +82,7 @@ def write_report(out: Path, mission: Mission, metrics: dict, runlog: RunLog,
         write_outputs(RunResult(scn, False, metrics["seed"], metrics, runlog, feasibility,
                                 events, statustext), out, figures=figures)
         add_incident_events(out / "events.json", metrics.get("incidents", []))
+        _append(out / "report.md", incident_lines(metrics))
         return
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
@@ -94,7 +96,13 @@ def write_report(out: Path, mission: Mission, metrics: dict, runlog: RunLog,
         write_figures(runlog, out, title)
     (out / "report.md").write_text(f"# {title}\n\n{mission.path}\n\n"
                                    + row_table(mission.name, metrics, None)
-                                   + navigation_lines(metrics))
+                                   + navigation_lines(metrics) + incident_lines(metrics))
+
+
+def _append(path: Path, text: str) -> None:
+    if text:
+        with path.open("a", encoding="utf-8") as fh:
+            fh.write(text)
 
 
 def add_incident_events(events_json: Path, incidents: list[dict]) -> None:

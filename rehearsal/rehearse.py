@@ -32,7 +32,7 @@ from links.gcs import MAX_INSTANCE
 from rehearsal.errors import RehearsalError
 from rehearsal.fleet import is_fleet_file, load_fleet, rehearse_fleet, summary_lines
 from rehearsal.fly import fly
-from rehearsal.incidents import with_applied_times
+from rehearsal.incidents import with_applied_times, with_outcomes
 from rehearsal.merge import CONTROL_HZ, merge_logs, read_json, read_statustext
 from rehearsal.mission import Mission, load_mission, sensors_for, sitl_args
 from rehearsal.processes import ProcessGroup
@@ -126,8 +126,10 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                                     params_unknown=flight.params_unknown, sensors=profile)
         metrics["rehearsal"] |= {"instance": instance, "sysid": sysid}
         if mission.incidents:
-            metrics["incidents"] = with_applied_times(
-                flight.incidents, read_json(log_dir / "sitl" / "events.json", []))
+            metrics["incidents"] = with_outcomes(
+                with_applied_times(flight.incidents,
+                                   read_json(log_dir / "sitl" / "events.json", [])),
+                runlog, statustext, float(metrics["sim_time_s"]))
         write_report(folder, mission, metrics, runlog, statustext, feasibility, figures)
     return RehearsalResult(mission, metrics, runlog, mon, exit_codes, statustext)
 
