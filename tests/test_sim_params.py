@@ -5,6 +5,7 @@ with the range, the autopilot's relay, and determinism."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,7 +48,7 @@ def test_the_table_has_ardupilots_names_and_ranges_and_the_autopilot_lists_the_s
             "SIM_BATT_CAP_AH"} <= names
     assert {"SIM_DIST_FORCE", "SIM_ENGINE_STUCK", "SIM_GPS_NOISE"} <= names  # ours
     assert all(len(n) <= 16 for n in names)
-    # ArduPilot's defaults (docs/ardurover.md#sitl-knobs): wind from 180, MUL 0, GPS on
+    # ArduPilot's defaults (docs/ardurover.md#sitl-parameters): wind from 180, MUL 0, GPS on
     assert SIM_PARAMS["SIM_WIND_DIR"].default == 180.0
     assert SIM_PARAMS["SIM_ENGINE_MUL"].default == 0.0
     assert SIM_PARAMS["SIM_GPS1_ENABLE"].default == 1.0
@@ -55,6 +56,16 @@ def test_the_table_has_ardupilots_names_and_ranges_and_the_autopilot_lists_the_s
     assert set(specs) == names
     for name, p in SIM_PARAMS.items():
         assert (specs[name].min, specs[name].max, specs[name].unit) == (p.min, p.max, p.unit)
+
+
+def test_the_document_lists_every_parameter_with_its_unit():
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "injection.md").read_text()
+    rows = {line.split("|")[1].strip(" `"): line for line in doc.splitlines()
+            if line.startswith("| `SIM_")}
+    assert set(rows) == set(SIM_PARAMS)
+    for name, p in SIM_PARAMS.items():
+        assert f"| {p.unit} |" in rows[name] or (not p.unit and "| – |" in rows[name]) or \
+            "bitmask" in rows[name] or "0/1" in rows[name], name
 
 
 def test_a_bad_table_names_the_file_and_field(tmp_path):
