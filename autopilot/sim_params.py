@@ -79,5 +79,5 @@ class SimParamRelay:
         finally:
             self._writing_back = False
         if asked is not None and _f32(asked) != _f32(value):
-            self.say(Severity.WARNING, f"{name} {float(asked):g} refused by the simulator, "
-                                       f"it keeps {value:g}")
+            self.say(Severity.WARNING, f"{name} {float(asked):g} refused by the sim, "
+                                       f"kept {value:g}")

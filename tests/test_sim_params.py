@@ -263,7 +263,7 @@ def test_the_relay_forwards_sets_and_keeps_what_the_simulator_applies():
     sim.param_values = [("SIM_BATT_VOLTAGE", 0.0)]
     relay.tick(3.7)
     assert store["SIM_BATT_VOLTAGE"] == 0.0  # a read returns what the simulator applies
-    assert said == ["SIM_BATT_VOLTAGE 5 refused by the simulator, it keeps 0"]
+    assert said == ["SIM_BATT_VOLTAGE 5 refused by the sim, kept 0"]
     n = len(sim.sent)
     relay.tick(10.0)
     assert len(sim.sent) == n  # answered: nothing is pending any more
