@@ -19,7 +19,7 @@ from gcs_scripts.monitor import MonitorResult, monitor
 from gcs_scripts.param import list_params, read_all, set_param
 from gcs_scripts.track_files import ACTIVE_TRACK_PATH, track_text_for
 from rehearsal.errors import RehearsalError
-from rehearsal.incidents import IncidentPlayer, fence_items, rally_items
+from rehearsal.incident_player import IncidentPlayer, fence_items, rally_items
 from rehearsal.mission import OPTIONAL_PARAMS, Mission
 from rehearsal.navigation import nav_params
 from rehearsal.scenario import Scenario, autopilot_params

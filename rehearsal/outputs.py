@@ -16,7 +16,7 @@ import numpy as np
 from autopilot.core.vehicle_model import load_vehicle_model
 from autopilot.planning.feasibility import Feasibility
 from gcs_scripts.monitor import MonitorResult
-from rehearsal.incidents import incident_lines
+from rehearsal.incident_report import incident_lines
 from rehearsal.merge import CONTROL_HZ, failed_thrusters, read_events, read_json
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import Mission

@@ -32,7 +32,7 @@ from links.gcs import MAX_INSTANCE
 from rehearsal.errors import RehearsalError
 from rehearsal.fleet import is_fleet_file, load_fleet, rehearse_fleet, summary_lines
 from rehearsal.fly import fly
-from rehearsal.incidents import with_applied_times, with_outcomes
+from rehearsal.incident_report import with_applied_times, with_outcomes
 from rehearsal.merge import CONTROL_HZ, merge_logs, read_json, read_statustext
 from rehearsal.mission import Mission, load_mission, sensors_for, sitl_args
 from rehearsal.processes import ProcessGroup

@@ -12,7 +12,8 @@ import pytest
 from datafile import parse_toml
 from gcs_scripts.connection import Link
 from gcs_scripts.track_files import track_text_for
-from rehearsal.incidents import IncidentError, IncidentPlayer, load_incidents
+from rehearsal.incident_player import IncidentPlayer
+from rehearsal.incidents import IncidentError, load_incidents
 from rehearsal.mission import load_mission
 
 REPO = Path(__file__).resolve().parents[1]
@@ -130,7 +131,7 @@ def test_gcs_silence_sends_nothing_at_all_until_it_is_over(monkeypatch):
                            "[[incident]]\nt_s = 1.5\nset = { SIM_WIND_SPD = 6 }\n")
     link = fake_link()
     wall = [1000.0]
-    monkeypatch.setattr("rehearsal.incidents.time.monotonic", lambda: wall[0])
+    monkeypatch.setattr("rehearsal.incident_player.time.monotonic", lambda: wall[0])
     monkeypatch.setattr("gcs_scripts.connection.time.monotonic", lambda: wall[0])
     p = IncidentPlayer(link, incs, {})
     p.on_message(clock(1.0), 1.0, 0.0)

@@ -26,6 +26,8 @@ from autopilot.core.params import (
     load_param_table,
 )
 from autopilot.mavlink.param_protocol import ParamProtocol
+from autopilot.sim_params import sim_param_specs
+from links.sim_params import SIM_PARAMS
 from tests.mavlink_vehicle_stub import VehicleStub
 
 M = mavutil.mavlink
@@ -184,8 +186,10 @@ def vehicle(protocol_vehicle):
 
 @pytest.mark.process
 def test_param_list_complete_constant_count_stable_indices_c_cast(vehicle):
-    _, conn = vehicle
+    host, conn = vehicle
     specs = load_param_table(DEFAULT_TABLE_PATH)
+    if not isinstance(host, VehicleStub):  # the process also lists the simulator's SIM_*
+        specs = sorted(specs + sim_param_specs(), key=lambda s: s.name)
     first = fetch_list(conn)
     second = fetch_list(conn)
     assert sorted(first) == list(range(len(specs)))
@@ -196,6 +200,8 @@ def test_param_list_complete_constant_count_stable_indices_c_cast(vehicle):
         pid, value, mav_type, _, _ = first[i]
         expected_type = M.MAV_PARAM_TYPE_INT32 if s.type == "int" else M.MAV_PARAM_TYPE_REAL32
         assert mav_type == expected_type, pid
+        if s.name in SIM_PARAMS:
+            continue  # what the sitl applies (tests/test_sim_params_process.py)
         assert value == f32(float(s.default)), pid  # ints C-cast: value is the number
 
 
