@@ -139,5 +139,6 @@ def set_up_incidents(link: Link, mission: Mission, home: Home | None = None
         upload_items(link, rally_items(setup, home), M.MAV_MISSION_TYPE_RALLY)
     if not mission.incidents:
         return None
-    values = {name: value for name, (value, _t) in read_all(link).items()}
+    # PARAM_VALUE carries float32: 7 significant digits give back the value that was set
+    values = {name: float(f"{value:.7g}") for name, (value, _t) in read_all(link).items()}
     return IncidentPlayer(link, mission.incidents, values)

@@ -53,7 +53,10 @@ def test_instance_n_moves_every_autopilot_port_by_10n_and_explicit_ports_win():
 
 def test_instance_n_moves_the_sitl_port_and_an_explicit_port_wins(monkeypatch):
     # sitl.cli sets NUMBA_NUM_THREADS when imported; keep it out of later tests' numba
-    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    # (monkeypatch.delenv of an absent name records nothing to undo, so set it first:
+    # teardown then restores the environment as it was)
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    monkeypatch.delenv("NUMBA_NUM_THREADS")
     from sitl.cli import build_parser as sitl_parser
 
     def opts(*argv: str):
