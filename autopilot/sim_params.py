@@ -28,7 +28,7 @@ def sim_param_specs() -> list[ParamSpec]:
 def _spec(p: SimParam) -> ParamSpec:
     cast = int if p.type == "int" else float
     return ParamSpec(p.name, p.type, cast(p.default), cast(p.min), cast(p.max), p.unit,
-                     p.description, p.source)
+                     p.description, p.source, refused_between=p.refused_between)
 
 
 def _f32(x: float) -> float:

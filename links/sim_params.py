@@ -20,8 +20,7 @@ from datafile import DataFileError, Table
 
 TABLE_PATH = Path(__file__).resolve().parent / "data" / "sim_params.toml"
 _KEYS = ("type", "default", "min", "max", "unit", "description", "source", "ardupilot")
-#: SIM_BATT_VOLTAGE: a fixed supply must lie in the T200 data; 0 means the battery model.
-SUPPLY_MIN_V = 10.0
+_OPTIONAL_KEYS = ("refused_between",)
 
 
 class SimParamError(DataFileError):
@@ -41,21 +40,26 @@ class SimParam:
     description: str
     source: str
     ardupilot: str
+    #: values strictly between these two are refused (SIM_BATT_VOLTAGE: 0 < V < 10)
+    refused_between: tuple[float, float] | None = None
 
     def range_text(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
-        return f"{self.min:g}..{self.max:g}{unit}"
+        text = f"{self.min:g}..{self.max:g}{unit}"
+        if self.refused_between is not None:
+            lo, hi = self.refused_between
+            text += f", not between {lo:g} and {hi:g}"
+        return text
 
     def refusal(self, value: float) -> str | None:
         """Why `value` is refused (with the range), or None when it is allowed."""
         if not isinstance(value, int | float) or not math.isfinite(value):
             return f"{self.name} {value!r} refused: not a number (range {self.range_text()})"
+        gap = self.refused_between
         if not self.min <= value <= self.max or (
-                self.type == "int" and not float(value).is_integer()):
+                self.type == "int" and not float(value).is_integer()) or (
+                gap is not None and gap[0] < value < gap[1]):
             return f"{self.name} {value:g} refused: range {self.range_text()}"
-        if self.name == "SIM_BATT_VOLTAGE" and 0.0 < value < SUPPLY_MIN_V:
-            return (f"{self.name} {value:g} refused: 0 (battery) or {SUPPLY_MIN_V:g}.."
-                    f"{self.max:g} V (the T200 data)")
         return None
 
 
@@ -65,15 +69,21 @@ def load_sim_params(path: Path | str = TABLE_PATH) -> dict[str, SimParam]:
     out: dict[str, SimParam] = {}
     for name in sorted(table):
         row = table.table(name)
-        row.check_keys(_KEYS, required=_KEYS)
+        row.check_keys(_KEYS + _OPTIONAL_KEYS, required=_KEYS)
         kind = row.text("type", choices=("float", "int"), what="type")
         read = row.integer if kind == "int" else row.number
         lo, hi = read("min"), read("max")
         default = read("default", lo=lo, hi=hi)
+        gap = None
+        if "refused_between" in row:
+            a, b = row.numbers("refused_between", length=2)
+            if not lo <= a < b <= hi:
+                raise row.error("refused_between", f"needs {lo:g} <= lo < hi <= {hi:g}")
+            gap = (a, b)
         out[name] = SimParam(name, kind, float(default), float(lo), float(hi), row.text("unit"),
                              row.text("description", nonempty=True),
                              row.text("source", nonempty=True),
-                             row.text("ardupilot", nonempty=True))
+                             row.text("ardupilot", nonempty=True), gap)
     return out
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.core.params import ParamStore
+from autopilot.core.params import ParamRangeError, ParamStore
 from autopilot.sim_params import SimParamRelay, sim_param_specs
 from links.sim_params import (
     SIM_PARAMS,
@@ -73,6 +73,15 @@ def test_a_bad_table_names_the_file_and_field(tmp_path):
     bad.write_text('[SIM_X]\ntype = "float"\ndefault = 5.0\nmin = 0.0\nmax = 1.0\nunit = ""\n'
                    'description = "d"\nsource = "s"\nardupilot = "a"\n')
     with pytest.raises(Exception, match=r"sim.toml.*SIM_X.default.*5"):
+        load_sim_params(bad)
+
+
+def test_a_refused_gap_outside_the_range_is_named(tmp_path):
+    bad = tmp_path / "sim.toml"
+    bad.write_text('[SIM_X]\ntype = "float"\ndefault = 0.0\nmin = 0.0\nmax = 20.0\nunit = "V"\n'
+                   'description = "d"\nsource = "s"\nardupilot = "a"\n'
+                   'refused_between = [5.0, 30.0]\n')
+    with pytest.raises(Exception, match=r"sim.toml.*SIM_X.refused_between"):
         load_sim_params(bad)
 
 
@@ -145,7 +154,7 @@ def test_supply_voltage_fixed_at_run_time_and_back_to_the_battery():
     sim.step(FULL_AHEAD, 2)
     assert sim.voltage_v[0] == 11.5
     why = p.set("SIM_BATT_VOLTAGE", 5.0)
-    assert "refused" in why and "10" in why and p.values["SIM_BATT_VOLTAGE"] == 11.5
+    assert "not between 0 and 10" in why and p.values["SIM_BATT_VOLTAGE"] == 11.5
     p.set("SIM_BATT_VOLTAGE", 0.0)
     sim.step(FULL_AHEAD, 2)
     assert sim.voltage_v[0] == pytest.approx(pack_v, abs=0.2)
@@ -259,11 +268,13 @@ def test_the_relay_forwards_sets_and_keeps_what_the_simulator_applies():
     assert sim.sent[-1] == ("SIM_WIND_SPD", 6.0)  # unanswered: re-sent
     sim.param_values = [("SIM_WIND_SPD", 6.0)]
     relay.tick(3.6)
-    store.set("SIM_BATT_VOLTAGE", 5.0)  # inside 0..20, but the simulator refuses it
-    sim.param_values = [("SIM_BATT_VOLTAGE", 0.0)]
+    with pytest.raises(ParamRangeError, match="not between 0 and 10"):  # the table's gap
+        store.set("SIM_BATT_VOLTAGE", 5.0)
+    store.set("SIM_TIDE_SPEED", 1.0)
+    sim.param_values = [("SIM_TIDE_SPEED", 0.0)]  # a simulator that keeps its old value
     relay.tick(3.7)
-    assert store["SIM_BATT_VOLTAGE"] == 0.0  # a read returns what the simulator applies
-    assert said == ["SIM_BATT_VOLTAGE 5 refused by the sim, kept 0"]
+    assert store["SIM_TIDE_SPEED"] == 0.0  # a read returns what the simulator applies
+    assert said == ["SIM_TIDE_SPEED 1 refused by the sim, kept 0"]
     n = len(sim.sent)
     relay.tick(10.0)
     assert len(sim.sent) == n  # answered: nothing is pending any more

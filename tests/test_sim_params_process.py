@@ -1,6 +1,6 @@
 """SIM_* parameters through the real processes in real time (docs/injection.md#parameters):
-the autopilot lists the values the sitl's command line set, forwards a set, refuses an
-out-of-range one with its range, and a read returns what the sitl applies."""
+the autopilot lists the values the sitl's command line set, forwards a set that the sitl
+applies at a frame boundary, and refuses an out-of-range one with its range."""
 
 from __future__ import annotations
 
@@ -50,13 +50,10 @@ def test_sim_params_in_real_time_reach_the_sitl_and_read_back_what_it_applies(tm
             # out of the table's range: refused by the autopilot with the range
             with pytest.raises(ParamRefusedError, match=r"0\.\.30 m/s"):
                 set_param(link, "SIM_WIND_SPD", 31.0)
-            # inside the autopilot's range, refused by the simulator: a read returns the
-            # value it keeps, and every ground station is told
-            set_param(link, "SIM_BATT_VOLTAGE", 5.0)
-            wait_value(link, "SIM_BATT_VOLTAGE", 0.0)
-            link.recv("HEARTBEAT", 1.0, lambda _m: False)  # let any STATUSTEXT arrive
-            assert any("SIM_BATT_VOLTAGE 5 refused by the sim, kept 0" in s.text
-                       for s in link.statustext), [s.text for s in link.statustext]
+            # the table's gap (0 < V < 10: outside the T200 data), refused the same way
+            with pytest.raises(ParamRefusedError, match=r"BATT_VOLTAGE 5 refused: range 0\.\.20"):
+                set_param(link, "SIM_BATT_VOLTAGE", 5.0)
+            assert read_all(link)["SIM_BATT_VOLTAGE"][0] == 0.0
             deadline = time.monotonic() + 30.0
             while stack.sitl.running() and time.monotonic() < deadline:
                 time.sleep(0.2)
@@ -65,9 +62,7 @@ def test_sim_params_in_real_time_reach_the_sitl_and_read_back_what_it_applies(tm
     events = json.loads((logs / "sitl" / "events.json").read_text())
     applied = {e["name"]: e for e in events if e["kind"] == "sim_param"}
     assert set(applied) == {"SIM_TIDE_SPEED", "SIM_TIDE_DIR"}
-    refused = [e for e in events if e["kind"] == "sim_param_refused"]
-    assert [e["name"] for e in refused] == ["SIM_BATT_VOLTAGE"]
-    assert "10..20 V" in refused[0]["detail"]
+    assert not [e for e in events if e["kind"] == "sim_param_refused"]  # never forwarded
     truth = np.genfromtxt(logs / "sitl" / "truth.csv", delimiter=",", names=True)
     t = truth["t_s"]
     t_dir = applied["SIM_TIDE_DIR"]["t_s"]

@@ -65,17 +65,25 @@ class ParamSpec:
     source: str = ""
     #: int parameters with named values accept only these (ArduPilot's @Values)
     values: tuple[tuple[int, str], ...] = ()
+    #: values strictly between these two are refused (a SIM_* table row may say so)
+    refused_between: tuple[float, float] | None = None
 
     def range_text(self) -> str:
         """Human-readable allowed values with unit, e.g. '0..60 N' or '0 (off), 1 (on)'."""
         if self.values:
             return ", ".join(f"{v} ({label})" for v, label in self.values)
         unit = f" {self.unit}" if self.unit else ""
-        return f"{self.min:g}..{self.max:g}{unit}"
+        text = f"{self.min:g}..{self.max:g}{unit}"
+        if self.refused_between is not None:
+            text += f", not between {self.refused_between[0]:g} and {self.refused_between[1]:g}"
+        return text
 
     def allows(self, value: ParamValue) -> bool:
-        """Within min..max, and one of the named values when there are any."""
+        """Within min..max, outside a refused gap, and one of the named values when there
+        are any."""
+        gap = self.refused_between
         return self.min <= value <= self.max and (
+            gap is None or not gap[0] < value < gap[1]) and (
             not self.values or any(value == v for v, _ in self.values))
 
 
