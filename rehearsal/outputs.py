@@ -14,6 +14,7 @@ import numpy as np
 from autopilot.core.vehicle_model import load_vehicle_model
 from autopilot.planning.feasibility import Feasibility
 from gcs_scripts.monitor import MonitorResult
+from rehearsal.incident_report import incident_event_rows, incident_lines
 from rehearsal.merge import CONTROL_HZ, failed_thrusters, read_events, read_json
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import Mission
@@ -67,12 +68,14 @@ def rehearsal_metrics(mission: Mission, runlog: RunLog, *, seed: int, wall_s: fl
     return m
 
 
-def rehearsal_events(log_dir: Path, statustext: list[tuple[float, str]]) -> list[dict]:
+def rehearsal_events(log_dir: Path, statustext: list[tuple[float, str]],
+                     incidents: list[dict] = ()) -> list[dict]:
     """events.json: the sitl's events, the autopilot's (events.jsonl: thruster failures,
-    failsafes, ...) and its messages, every field kept, sorted by time."""
+    failsafes, ...), the incidents played (docs/injection.md#report) and the vehicle's
+    messages, every field kept, sorted by time."""
     return event_rows(read_json(log_dir / "sitl" / "events.json", []),
                       read_events(log_dir / "autopilot" / "events.jsonl"),
-                      statustext=statustext)
+                      incident_event_rows(incidents), statustext=statustext)
 
 
 def write_report(out: Path, mission: Mission, metrics: dict, runlog: RunLog,
@@ -84,6 +87,11 @@ def write_report(out: Path, mission: Mission, metrics: dict, runlog: RunLog,
     write_folder(out, name=mission.name, title=f"{mission.name} (T200, MAVLink rehearsal)",
                  description=scn.description if scn is not None else str(mission.path),
                  metrics=metrics, runlog=runlog,
-                 events=rehearsal_events(out / "logs", statustext),
+                 events=rehearsal_events(out / "logs", statustext,
+                                         metrics.get("incidents") or []),
                  plan_s=mission.duration_s, thesis=scn.thesis if scn is not None else None,
                  feasibility=feasibility, figures=figures)
+    outcomes = incident_lines(metrics)
+    if outcomes:
+        with (out / "report.md").open("a", encoding="utf-8") as fh:
+            fh.write(outcomes)

@@ -22,6 +22,7 @@ import shlex
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,12 +32,13 @@ from links.gcs import MAX_INSTANCE
 from rehearsal.errors import RehearsalError
 from rehearsal.fleet import is_fleet_file, load_fleet, rehearse_fleet, summary_lines
 from rehearsal.fly import fly
-from rehearsal.merge import CONTROL_HZ, merge_logs, read_statustext
+from rehearsal.incident_report import with_applied_times, with_outcomes
+from rehearsal.merge import CONTROL_HZ, merge_logs, read_json, read_statustext
 from rehearsal.mission import Mission, load_mission, sensors_for, sitl_args
 from rehearsal.processes import ProcessGroup
 from rehearsal.runlog import RunLog
 from rehearsal.scenario import ScenarioError
-from rehearsal.stack import connect_gcs, start_stack
+from rehearsal.stack import Stack, connect_gcs, start_stack
 from rehearsal.staging import staged_output
 from sitl.sensor_profiles import load_sensor_profile
 
@@ -58,7 +60,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
              progress: bool = False, timeout_s: float | None = None,
              figures: bool = True, extra_sitl_args: list[str] | None = None,
              instance: int | None = None, sensors: str | None = None,
-             retime: bool = False) -> RehearsalResult:
+             retime: bool = False,
+             on_stack: Callable[[Stack], None] | None = None) -> RehearsalResult:
     """Run MISSION through both processes and write the report folder `out`.
 
     extra_sitl_args are appended to the simulator's command line (they win over what the
@@ -69,6 +72,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
     rehearsal.mission.DEFAULT_SENSORS.
     retime: fly the reference slowed along its path to fit the thrust envelope, uploaded
     as a track file (rehearsal.retime); the report says what it cost and gained.
+    on_stack(stack) runs once both programs are up and connected, before the flight (a
+    second ground station joins there, e.g. MAVProxy setting SIM_* mid-mission).
     """
     mission = load_mission(mission_path)
     given, retimed = mission, None
@@ -97,6 +102,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                                 instance=instance)
             link = connect_gcs(stack)
             sysid = link.target_system
+            if on_stack is not None:
+                on_stack(stack)
             try:
                 flight = fly(link, stack, mission, duration_s=sitl_stop_s, timeout_s=timeout_s,
                              progress=progress, realtime=realtime, sensors=profile)
@@ -135,6 +142,11 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
             if given.scenario is not None:
                 metrics["retimed"]["as_given"] = as_given(given.scenario, seed, profile)
             (folder / RETIMED_TRACK_FILE).write_text(mission.track_text or "")
+        if mission.incidents:
+            metrics["incidents"] = with_outcomes(
+                with_applied_times(flight.incidents,
+                                   read_json(log_dir / "sitl" / "events.json", [])),
+                runlog, statustext, float(metrics["sim_time_s"]))
         write_report(folder, mission, metrics, runlog, statustext, feasibility, figures)
     return RehearsalResult(mission, metrics, runlog, mon, exit_codes, statustext)
 

@@ -65,17 +65,25 @@ class ParamSpec:
     source: str = ""
     #: int parameters with named values accept only these (ArduPilot's @Values)
     values: tuple[tuple[int, str], ...] = ()
+    #: values strictly between these two are refused (a SIM_* table row may say so)
+    refused_between: tuple[float, float] | None = None
 
     def range_text(self) -> str:
         """Human-readable allowed values with unit, e.g. '0..60 N' or '0 (off), 1 (on)'."""
         if self.values:
             return ", ".join(f"{v} ({label})" for v, label in self.values)
         unit = f" {self.unit}" if self.unit else ""
-        return f"{self.min:g}..{self.max:g}{unit}"
+        text = f"{self.min:g}..{self.max:g}{unit}"
+        if self.refused_between is not None:
+            text += f", not between {self.refused_between[0]:g} and {self.refused_between[1]:g}"
+        return text
 
     def allows(self, value: ParamValue) -> bool:
-        """Within min..max, and one of the named values when there are any."""
+        """Within min..max, outside a refused gap, and one of the named values when there
+        are any."""
+        gap = self.refused_between
         return self.min <= value <= self.max and (
+            gap is None or not gap[0] < value < gap[1]) and (
             not self.values or any(value == v for v, _ in self.values))
 
 
@@ -188,13 +196,16 @@ class ParamStore:
     def from_table(
         cls, table_path: Path | str = DEFAULT_TABLE_PATH, persist_path: Path | str | None = None,
         defaults: dict[str, ParamValue] | None = None,
+        extra_specs: list[ParamSpec] | None = None,
     ) -> ParamStore:
         """Load the table file and the persisted values (if the file exists).
+
+        `extra_specs` join the table (the simulator's SIM_* parameters, autopilot.sim_params).
 
         `defaults` replaces table defaults for this store (e.g. SYSID_THISMAV of instance
         N); a persisted value still wins. A name or value the table refuses raises
         ParamRangeError / UnknownParamError."""
-        specs = load_param_table(table_path)
+        specs = load_param_table(table_path) + list(extra_specs or [])
         if defaults:
             by_name = {s.name: s for s in specs}
             for name, value in defaults.items():
