@@ -48,7 +48,9 @@ def with_outcomes(records: list[dict[str, Any]], runlog: Any,
             t0 = rec.get("applied_t_s", rec["t_s"])
             ends = [r.get("applied_t_s", r["t_s"]) for r in records
                     if r["phase"] == "restored" and r["index"] == rec["index"]]
-            t1 = min([*ends, t0 + RESPONSE_WINDOW_S, plan_end_s])
+            # to its restore when it has one (a wall-clock GCS silence spans many sim
+            # seconds in lockstep), else RESPONSE_WINDOW_S
+            t1 = min(min(ends) if ends else t0 + RESPONSE_WINDOW_S, plan_end_s)
             during = (t >= t0) & (t < t1)
             before = (t >= t0 - (t1 - t0)) & (t < t0)
             said = [(round(ts, 2), text) for ts, text in statustext if t0 <= ts < t1 + 5.0]

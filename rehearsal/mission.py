@@ -80,10 +80,11 @@ def load_mission(path: Path | str) -> Mission:
     incidents, setup = load_incidents(doc, str(path))
     if is_scenario_table(doc):
         scn = load_scenario(path)
-        return Mission(path, "scenario", scn.name, scn, scn.trajectory, scn.seed, incidents,
-                       setup)
+        return Mission(path, "scenario", scn.name, scn, scn.trajectory, scn.seed,
+                       incidents=incidents, setup=setup)
     traj = track_from_table(without_rehearsal_tables(doc), str(path))
-    return Mission(path, "track", traj.name or path.stem, None, traj, 0, incidents, setup)
+    return Mission(path, "track", traj.name or path.stem, None, traj, 0, incidents=incidents,
+                   setup=setup)
 
 
 def initial_pose(scn: Scenario | SimpleNamespace) -> tuple[float, float, float, float,

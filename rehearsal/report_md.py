@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from links.gcs import Mode
 from links.sim import THRUSTER_POSITIONS
 from rehearsal.metrics import tracking_errors
 from rehearsal.report import navigation_lines, row_table
@@ -202,7 +203,31 @@ def _event_phrase(e: dict) -> str:
     return f"{e['kind']} {_fields(e)}"
 
 
-def incidents_lines(events: list[dict]) -> str:
+def _mode_name(mode: object) -> str:
+    try:
+        return Mode(int(mode)).name
+    except (TypeError, ValueError):
+        return "its mode"
+
+
+def _incident_what(e: dict) -> str:
+    """An incident in words: its name, and its detail unless the name already says it."""
+    what, detail = str(e.get("what", "")).strip(), str(e.get("detail", "")).strip()
+    phase = " ends" if e.get("phase") == "restored" else ""
+    if detail and what not in detail:
+        return f"incident: {what}{phase} ({detail})"
+    return f"incident: {detail or what}{phase if not detail else ''}"
+
+
+#: The note under the table when a GCS silence was played faster than real time.
+GCS_CLOCK_NOTE = (
+    "GCS silences and the GCS failsafe run on the wall clock, as a ground station's "
+    "heartbeats do (docs/failsafes.md#gcs): at {factor:.0f}x real time one wall second "
+    "is about {factor:.0f} s of the boat's time, so the failsafe comes later in these "
+    "times than on the water. `--realtime` plays it at the field's pace.")
+
+
+def incidents_lines(events: list[dict], realtime_factor: float = 1.0) -> str:
     """Incidents (scripted or injected), the simulator's scheduled faults, and failsafes,
     each with the vehicle's response."""
     rows = [e for e in events if e.get("kind") in ("incident", "fault", "failsafe")]
@@ -212,7 +237,7 @@ def incidents_lines(events: list[dict]) -> str:
     lines += ["| t | what | the vehicle's response |", "|---|---|---|"]
     for e in rows:
         if e["kind"] == "incident":
-            what = f"incident: {e.get('what', '')} {e.get('detail', '')}".strip()
+            what = _incident_what(e)
             response = _said_after(events, e["t_s"], e)
         elif e["kind"] == "fault":
             what = f"fault: {e.get('detail', '')}".strip()
@@ -221,8 +246,12 @@ def incidents_lines(events: list[dict]) -> str:
             state = "failsafe" if e.get("active", True) else "failsafe cleared"
             what = f"{e.get('type', '?')} {state}"
             response = (f"{e.get('action')}" if e.get("active", True)
-                        else f"stays in its mode ({e.get('action', '')})".replace(" ()", ""))
+                        else f"stays in {_mode_name(e.get('mode'))}")
         lines.append(f"| {seconds(e['t_s'])} | {what} | {response} |")
+    gcs_silence = any(e["kind"] == "incident" and "GCS" in str(e.get("what", "")) + str(
+        e.get("detail", "")) for e in rows)
+    if gcs_silence and realtime_factor > 1.5:
+        lines += ["", GCS_CLOCK_NOTE.format(factor=realtime_factor)]
     return "\n".join(lines) + "\n"
 
 
@@ -342,7 +371,8 @@ def report_text(*, title: str, description: str, metrics: dict, events: list[dic
     parts = [f"# {title}: {sentence}\n", f"\n{description}\n" if description else "",
              "\n" + tracking_sentence(m, runlog) + "\n\n",
              conditions_lines(m.get("conditions"), m), "\n",
-             incidents_lines(events), "\n", thruster_lines(events, m), "\n",
+             incidents_lines(events, float(m.get("realtime_factor") or 1.0)), "\n",
+             thruster_lines(events, m), "\n",
              fit_box_lines(events, m), "\n", "## Tracking\n\n", row_table(name, m, thesis),
              f"\n{seconds(m['sim_time_s'])} simulated in {seconds(m['wall_time_s'])} "
              f"({m['realtime_factor']:.0f}x real time); thrust saturated "

@@ -40,7 +40,7 @@ def needs(*names: str):
                               "not in autopilot/data/params.toml); check after the merge")
 
 
-def fly(name: str, tmp_path: Path, duration_s: float):
+def fly(name: str, tmp_path: Path, duration_s: float | None):
     out = tmp_path / name
     res = rehearse(INCIDENTS / f"{name}.toml", out, duration_s=duration_s, figures=False)
     events = json.loads((out / "events.json").read_text())
@@ -99,14 +99,22 @@ def test_thruster1_lost_on_the_ellipse_is_detected_and_the_track_kept(tmp_path):
     assert "thrusters the autopilot declared failed: 1" in report
 
 
-# --- after the failsafes are merged: TO BE CHECKED BY THE LEAD -------------------------
+# --- the failsafe rehearsals ------------------------------------------------------------
 @needs("FS_TIMEOUT", "FS_ACTION")
 def test_gcs_lost_takes_the_failsafe_action_and_keeps_it(tmp_path):
-    res, _events, _truth, report = fly("gcs_lost", tmp_path, 120.0)
+    """The whole ellipse: the silence and the GCS failsafe run on the wall clock, so in
+    lockstep they span tens of seconds of the boat's time (docs/failsafes.md#gcs)."""
+    res, events, _truth, report = fly("gcs_lost", tmp_path, None)
     rec = started(res)
     said = [text for _t, text in rec["outcome"]["statustext"]]
-    assert any("GCS" in s and "ailsafe" in s for s in said), said
-    assert "## Incidents" in report
+    assert "GCS Failsafe" in said and "Mode HOLD" in said, said  # FS_ACTION 2: Hold
+    fs = [(e["active"], e["action"], e["mode"]) for e in events if e["kind"] == "failsafe"]
+    assert fs[0] == (True, "HOLD", 4)
+    assert not res.metrics["rehearsal"]["mission_complete"]
+    assert "Mission NOT complete: gcs failsafe" in report and "## Incidents" in report
+    if len(fs) > 1:  # the GCS spoke again before the ellipse's end: cleared, HOLD kept
+        assert fs[1] == (False, "none", 4) and "GCS Failsafe Cleared" in said
+        assert "stays in HOLD" in report
 
 
 @needs("BATT_LOW_VOLT", "BATT_LOW_TIMER", "BATT_FS_LOW_ACT")
