@@ -38,9 +38,14 @@ from autopilot.mavlink.gcs_link import GcsLink, parse_endpoint
 from autopilot.mavlink.server import VehicleServer
 from autopilot.mavlink.streams import SERIAL_EXTRA_OUT, SERIAL_UDP_OUT
 from autopilot.sim_client import SimClient
+from autopilot.telemetry_out import AutopilotTelemetry
+from autopilot.telemetry_out import start as start_telemetry
 from autopilot.vehicle.control_log import ControlLog
 from links import gcs as gcs_link
 from links import sim as sim_link
+from telemetry.options import TelemetryOptionError
+from telemetry.options import add_options as add_telemetry_options
+from telemetry.options import options_from_args as telemetry_from_args
 
 SELECT_TIMEOUT_S = 0.005  # longest wait: GCS replies and timers are never later
 TICK_PERIOD_S = 0.01  # protocol timers / streams check period [wall s]
@@ -66,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     a("--params-file", default=None, help="persist parameters here (TOML, created on change)")
     a("--log-dir", default=None, help="write DIR/control.csv and DIR/statustext.csv")
     a("--ftp-root", default=None, help="MAVLink FTP root (default: a temporary directory)")
+    add_telemetry_options(ap, "autopilot")
     return ap
 
 
@@ -100,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         ends = endpoints(args)
-    except ValueError as exc:
+        telemetry_opt = telemetry_from_args(args, "autopilot")
+    except (ValueError, TelemetryOptionError) as exc:
         ap.error(str(exc))
     n, outs = args.instance, ends.udp_outs
     try:
@@ -129,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
             tmp.cleanup()
         return 2
     sim = SimClient(args.sim_host, ends.sim_port, sysid=sysid)
+    tel = start_telemetry(telemetry_opt, server.vehicle, sysid, n)
+    if tel is not None:
+        server.event_hooks.append(tel.events)
 
     stop: list[str] = []
     signal.signal(signal.SIGTERM, lambda s, _f: stop.append(signal.Signals(s).name))
@@ -137,8 +147,10 @@ def main(argv: list[str] | None = None) -> int:
           f"udp_out={','.join(f'{h}:{p}' for h, p in outs) or '-'} "
           f"ftp={'on' if server.ftp is not None else 'off'} sysid={sysid}", flush=True)
     try:
-        run_loop(server, sim, gcs, log, stop)
+        run_loop(server, sim, gcs, log, stop, tel)
     finally:
+        if tel is not None:
+            tel.pub.close()
         if log is not None:
             log.close()
         gcs.close()
@@ -152,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run_loop(server: VehicleServer, sim: SimClient, gcs: GcsLink, log: ControlLog | None,
-             stop: list[str]) -> None:
+             stop: list[str], tel: AutopilotTelemetry | None = None) -> None:
     """select() over all sockets; frames first (lockstep latency), then GCS, then timers."""
     next_tick = next_flush = 0.0
     vehicle = server.vehicle
@@ -169,6 +181,8 @@ def run_loop(server: VehicleServer, sim: SimClient, gcs: GcsLink, log: ControlLo
                 pwm = vehicle.on_frame(frame)
                 if pwm is not None:
                     sim.send_actuators(frame.time_usec, pwm, vehicle.outputs_live)
+                    if tel is not None:  # after the answer: never delays the sitl
+                        tel.frame(frame.time_usec)
         for msg, ep in gcs.receive(readable):
             gcs.send(ep, server.handle(msg, now, ep.streams))
         if now >= next_tick:

@@ -34,6 +34,7 @@ from rehearsal.fly import fly
 from rehearsal.merge import CONTROL_HZ, merge_logs, read_statustext
 from rehearsal.mission import Mission, load_mission, sensors_for, sitl_args
 from rehearsal.processes import ProcessGroup
+from rehearsal.recording import endpoint_for_run, program_options, start_recorder
 from rehearsal.runlog import RunLog
 from rehearsal.scenario import ScenarioError
 from rehearsal.stack import connect_gcs, start_stack
@@ -51,14 +52,17 @@ class RehearsalResult:
     monitor: MonitorResult
     exit_codes: dict[str, int] = field(default_factory=dict)
     statustext: list[tuple[float, str]] = field(default_factory=list)
+    #: {"endpoint": the Zenoh endpoint or None, "recording": "rehearsal.rrd" or None}
+    telemetry: dict = field(default_factory=dict)
 
 
 def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = False,
              speed: float = 1.0, seed: int | None = None, duration_s: float | None = None,
              progress: bool = False, timeout_s: float | None = None,
              figures: bool = True, extra_sitl_args: list[str] | None = None,
-             instance: int | None = None, sensors: str | None = None
-             ) -> RehearsalResult:
+             instance: int | None = None, sensors: str | None = None,
+             telemetry: bool = True, telemetry_endpoint: str | None = None,
+             record: bool = True) -> RehearsalResult:
     """Run MISSION through both processes and write the report folder `out`.
 
     extra_sitl_args are appended to the simulator's command line (they win over what the
@@ -67,6 +71,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
     sensors: the sensor profile (sitl/data/sensors.toml) the boat flies on, through its
     EKF; by default thesis scenarios fly on truth (the reproduction), everything else on
     rehearsal.mission.DEFAULT_SENSORS.
+    telemetry: both programs publish on Zenoh at telemetry_endpoint (default: 7447 + 10 N
+    when free, rehearsal.recording); record: DIR/rehearsal.rrd through roboboat-view.
     """
     mission = load_mission(mission_path)
     sensor_name = sensors_for(mission, sensors)
@@ -82,17 +88,28 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
             speed if realtime else 1.0))
     argv = sitl_args(mission, seed, sitl_stop_s, realtime, sensor_name) + list(
         extra_sitl_args or [])
+    endpoint = (telemetry_endpoint or endpoint_for_run(instance)) if telemetry else None
+    sitl_tel, ap_tel = program_options(endpoint)
+    recorder = None
     with staged_output(Path(out)) as folder:
         log_dir = folder / "logs"
         # a failed run's logs go with the staging folder: no clean stop to wait for
         with ProcessGroup(kill_on_error=True) as group:
-            stack = start_stack(group, log_dir, argv, realtime=realtime, speed=speed,
-                                instance=instance)
+            stack = start_stack(group, log_dir, [*sitl_tel, *argv], realtime=realtime,
+                                speed=speed, instance=instance, autopilot_extra=ap_tel)
             link = connect_gcs(stack)
             sysid = link.target_system
             try:
+                if endpoint is not None and record:
+                    recorder = start_recorder(folder, endpoint, sysid)
+                    if not recorder.wait_ready():
+                        recorder = None
                 flight = fly(link, stack, mission, duration_s=sitl_stop_s, timeout_s=timeout_s,
                              progress=progress, realtime=realtime, sensors=profile)
+            except BaseException:
+                if recorder is not None:
+                    recorder.proc.kill()
+                raise
             finally:
                 link.close()
             wall = time.perf_counter() - flight.armed_wall_s  # plan wall time: from arming
@@ -105,6 +122,9 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                 raise RehearsalError(f"the sitl did not reach t = {plan_s:g} s within "
                                      f"{timeout_s:g} s wall")
             exit_codes = group.stop_all()
+        recording = None
+        if recorder is not None and recorder.stop() == 0 and recorder.path.is_file():
+            recording = recorder.path.name
         # imported now, not at the top: ≈ 1 s (matplotlib, the offline runner) that a run
         # failing at start-up should not wait for
         from rehearsal.outputs import feasibility_for, rehearsal_metrics, write_report
@@ -119,8 +139,10 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                                     exit_codes=exit_codes, flight=mon,
                                     params_unknown=flight.params_unknown, sensors=profile)
         metrics["rehearsal"] |= {"instance": instance, "sysid": sysid}
+        telemetry_info = {"endpoint": endpoint, "recording": recording}
         write_report(folder, mission, metrics, runlog, statustext, feasibility, figures)
-    return RehearsalResult(mission, metrics, runlog, mon, exit_codes, statustext)
+    return RehearsalResult(mission, metrics, runlog, mon, exit_codes, statustext,
+                           telemetry_info)
 
 
 def _raise_interrupt(_signum: int, _frame: object) -> None:
@@ -147,6 +169,9 @@ def main(argv: list[str] | None = None) -> int:
                          "--sim '--current 0.2,45 --wind 3,30 --disturbance 15'")
     ap.add_argument("--instance", type=int, default=None, metavar="N",
                     help="run the boat as instance N (system id 1 + N), on free ports")
+    ap.add_argument("--no-telemetry", action="store_true",
+                    help="no Zenoh telemetry (and so no rehearsal.rrd)")
+    ap.add_argument("--no-recording", action="store_true", help="do not write rehearsal.rrd")
     args = ap.parse_args(argv)
     if args.duration is not None and not args.duration > 0:
         ap.error(f"--duration {args.duration}: must be > 0")
@@ -164,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
                        seed=args.seed, duration_s=args.duration, timeout_s=args.timeout,
                        progress=sys.stderr.isatty(), figures=not args.no_figures,
                        extra_sitl_args=shlex.split(args.sim), instance=args.instance,
-                       sensors=args.sensors)
+                       sensors=args.sensors, telemetry=not args.no_telemetry,
+                       record=not args.no_recording)
     except (ScenarioError, ValueError, GcsError, RehearsalError) as exc:
         print(f"roboboat-rehearse: {exc}", file=sys.stderr)
         return 1
@@ -174,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
     from rehearsal.report import summary_line  # loaded by rehearse() already
 
     print(summary_line(res.mission.name, res.metrics, args.out))
+    if res.telemetry.get("recording"):
+        print(f"recording: rerun {Path(args.out) / res.telemetry['recording']}")
     return 0 if not math.isnan(res.metrics["e_xy_m"]["mean"]) else 1
 
 

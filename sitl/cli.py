@@ -21,6 +21,7 @@ from links.sim import DEFAULT_PORT
 from sitl.options import OptionError, SitlOptions, options_from_args
 from sitl.runner import run
 from sitl.sensors import SensorNoise
+from telemetry.options import add_options as add_telemetry_options
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -92,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     a("--duration", type=float, default=None, help="stop after this much sim time [s]")
     a("--status-interval", type=float, default=d.status_interval_s,
       help="wall seconds between STATUS lines (0: only events)")
+    add_telemetry_options(ap, "sitl")
     return ap
 
 

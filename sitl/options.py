@@ -18,6 +18,8 @@ from sitl.environment import Environment, Flow
 from sitl.sensor_faults import GpsFault, SensorFaultError, parse_gps_glitch, parse_gps_outage
 from sitl.sensor_profiles import load_sensor_profile
 from sitl.sensors import GPS_RATE_HZ, Home, SensorConfigError, SensorNoise
+from telemetry.options import TelemetryOptionError, TelemetryOptions
+from telemetry.options import options_from_args as telemetry_from_args
 
 
 class OptionError(ValueError):
@@ -66,6 +68,7 @@ class SitlOptions:
     log_dir: str | None = None
     duration_s: float | None = None  # [s sim]
     status_interval_s: float = 5.0  # [s wall]
+    telemetry: TelemetryOptions = field(default_factory=TelemetryOptions)
 
 
 def _floats(opt: str, text: str, n_min: int, n_max: int) -> list[float]:
@@ -183,6 +186,10 @@ def options_from_args(ns: argparse.Namespace) -> SitlOptions:
         raise OptionError(str(exc)) from None
     if ns.seed < 0:
         raise OptionError(f"--seed {ns.seed}: must be >= 0")
+    try:
+        telemetry = telemetry_from_args(ns, "sitl")
+    except TelemetryOptionError as exc:
+        raise OptionError(str(exc)) from None
     return SitlOptions(
         lockstep=ns.lockstep, speed=ns.speed, instance=ns.instance, sim_host=ns.sim_host,
         sim_port=sim_port,
@@ -194,4 +201,5 @@ def options_from_args(ns: argparse.Namespace) -> SitlOptions:
         noise=noise, sensors=ns.sensors, gps_faults=gps_faults,
         gps_hz=gps_hz if ns.gps_hz is None else ns.gps_hz, state_hz=ns.state_hz,
         esc_hz=ns.esc_hz,
-        log_dir=ns.log_dir, duration_s=ns.duration, status_interval_s=ns.status_interval)
+        log_dir=ns.log_dir, duration_s=ns.duration, status_interval_s=ns.status_interval,
+        telemetry=telemetry)

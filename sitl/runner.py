@@ -46,6 +46,8 @@ from sitl.sensors import SensorSuite, sample_truth
 from sitl.sim_link import EscSample, Frame, SimLink
 from sitl.simulator import Simulator
 from sitl.state_index import DISTURBANCE, State, Supply
+from sitl.telemetry_out import SitlTelemetry
+from sitl.telemetry_out import start as start_telemetry
 from sitl.thrust_curve import load_t200_table
 from sitl.truth_log import TruthLog
 from sitl.vessel import VesselFileError, load_vessel
@@ -80,6 +82,8 @@ class SitlRunner:
 
     def __init__(self, opt: SitlOptions, link: SimLink, truth_log: TruthLog | None) -> None:
         self.opt = opt
+        #: Zenoh telemetry (sitl.telemetry_out), set by run(); None: off.
+        self.telemetry: SitlTelemetry | None = None
         self.link = link
         self.tlog = truth_log
         self.sim = Simulator(load_vessel(opt.vessel, profile=opt.profile), opt.environment,
@@ -162,6 +166,8 @@ class SitlRunner:
             detail = f"thruster {fs.thruster} {fs.mode}" + (
                 f" {fs.value:g}" if fs.value is not None else "")
             log.info("t=%.3f s: fault: %s", t_s, detail)
+            if self.telemetry is not None:
+                self.telemetry.fault(t_s, fs.thruster, fs.mode, fs.value)
             if self.tlog:
                 self.tlog.event(t_s, "fault", detail, thruster=fs.thruster, mode=fs.mode,
                                 value=fs.value)
@@ -169,6 +175,8 @@ class SitlRunner:
     def _on_first_command(self, pwm: np.ndarray) -> None:
         t = self.sim.t_s
         self.first_actuator_t_s = t
+        if self.telemetry is not None:  # the frame the run starts from (sim time 0)
+            self.telemetry.frame(self.t_us, self.frame_pwm, self._planar)
         if self._prespin_pending:  # offline: sim.thrust_n[0] = forces of the first command
             v = float(self.sim.voltage_v[0])
             self.sim.thrust_n[0] = [self._table.thrust_at(p, v) for p in pwm]
@@ -188,6 +196,8 @@ class SitlRunner:
         self.k += 1
         self._build_frame()
         self._send_frame()
+        if self.telemetry is not None:
+            self.telemetry.frame(self.t_us, self.frame_pwm, self._planar)
         if self.opt.duration_s is not None and self.t_us * 1e-6 >= self.opt.duration_s - 1e-9:
             self.stop_reason = self.stop_reason or "duration"
 
@@ -235,6 +245,8 @@ class SitlRunner:
 
     def _event(self, kind: str, detail: str, **extra: object) -> None:
         log.warning("STATUS %s at t=%.3f s: %s", kind.replace("_", " "), self.sim.t_s, detail)
+        if self.telemetry is not None:
+            self.telemetry.event(self.sim.t_s, kind, detail)
         if self.tlog:
             self.tlog.event(self.sim.t_s, kind, detail, wall_s=round(
                 time.perf_counter() - self.wall0, 3), **extra)
@@ -434,6 +446,7 @@ def run(opt: SitlOptions) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    runner.telemetry = start_telemetry(opt, runner.sim)
     host, port = link.address
     log.info("roboboat-sitl: %s, sim link udp %s:%d, physics %d Hz, frames %d Hz%s", runner.mode
              if opt.lockstep else f"real time x{opt.speed:g}", host, port, opt.physics_hz,
@@ -448,6 +461,8 @@ def run(opt: SitlOptions) -> int:
 def _finish(runner: SitlRunner, link: SimLink, tlog: TruthLog | None) -> None:
     """Write the truth log, events and summary, close the link, log the SUMMARY line."""
     summary = runner.summary()
+    if runner.telemetry is not None:
+        runner.telemetry.pub.close()
     if tlog is not None:
         for e in runner.sim.events:
             tlog.event(e.t_s, e.kind, e.detail)

@@ -74,6 +74,9 @@ class VehicleServer:
             self.ftp = FtpServer(Path(ftp_root), self._on_file_written, sysid=sysid,
                                  compid=compid)
         self.comm_errors = 0  # set by the owner from the GCS link
+        #: called with each batch of vehicle events before they become MAVLink (the
+        #: process's telemetry edge listens here)
+        self.event_hooks: list = []
         self.telemetry = Telemetry(self.vehicle, sysid=sysid,
                                    mission_current_msg=self.mission.mission_current_msg,
                                    capabilities=self.capabilities,
@@ -124,7 +127,10 @@ class VehicleServer:
     def take_broadcasts(self) -> list:
         """The vehicle's events as MAVLink messages for every ground station."""
         out: list = []
-        for e in self.vehicle.take_events():
+        events = self.vehicle.take_events()
+        for hook in self.event_hooks:
+            hook(events)
+        for e in events:
             if isinstance(e, ev.StatusText):
                 out += statustext_msgs(e.severity, e.text)
             elif isinstance(e, ev.StateChanged):

@@ -1,0 +1,197 @@
+"""Samples of the key space (links/telemetry.py) -> Rerun entities (viewer.entities),
+all on the simulation timeline. One `RerunSink` for any number of boats: the boat is
+the key's sysid. Thread-safe (Zenoh calls back from its own threads)."""
+
+from __future__ import annotations
+
+import json
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+import rerun as rr
+
+from links import telemetry as keys
+from viewer.entities import TIMELINE, paths
+
+#: Thruster arrow length per newton [m/N] (40 N: 0.4 m, about half the beam).
+ARROW_M_PER_N = 0.01
+#: Travelled path: one point per PATH_PERIOD_S, re-logged every PATH_LOG_PERIOD_S [s sim].
+PATH_PERIOD_S = 0.2
+PATH_LOG_PERIOD_S = 1.0
+
+
+@dataclass
+class _Boat:
+    sysid: int
+    p: dict[str, str]
+    vessel: dict | None = None
+    path: list[tuple[float, float, float]] = field(default_factory=list)
+    next_point_s: float = 0.0
+    next_log_s: float = 0.0
+    samples: int = 0
+
+
+class RerunSink:
+    """`sample(key, payload)` for every Zenoh sample; `vessel(sysid, data)` when the
+    sitl's geometry arrives."""
+
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        self._boats: dict[int, _Boat] = {}
+        self._lock = threading.Lock()
+        self.received = 0
+        self.last_t_s: dict[int, float] = {}
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+
+    def boats(self) -> list[int]:
+        with self._lock:
+            return sorted(self._boats)
+
+    def _boat(self, sysid: int) -> _Boat:
+        b = self._boats.get(sysid)
+        if b is None:
+            b = self._boats[sysid] = _Boat(sysid, paths(sysid))
+            self._static_series(b)
+        return b
+
+    def _static_series(self, b: _Boat) -> None:
+        log, p = self.rec.log, b.p
+        for i in range(1, 5):
+            log(f"{p['thrust']}/t{i}", rr.SeriesLines(names=f"thruster {i}", widths=1.5),
+                static=True)
+        for name in ("f_max", "f_min"):
+            log(f"{p['thrust']}/{name}", rr.SeriesLines(colors=[200, 60, 60], names=name,
+                                                        widths=1.0), static=True)
+        log(p["psid"], rr.SeriesLines(colors=[230, 160, 40], names="psi_d"), static=True)
+        log(p["psi"], rr.SeriesLines(colors=[60, 130, 230], names="psi"), static=True)
+
+    def vessel(self, sysid: int, v: dict) -> None:
+        """The hull box (real dimensions) and the thrusters' places, static."""
+        with self._lock:
+            b = self._boat(sysid)
+            b.vessel = v
+            half = [v["length_m"] / 2, v["beam_m"] / 2, v["height_m"] / 2]
+            self.rec.log(b.p["hull"], rr.Boxes3D(half_sizes=[half], colors=[[180, 180, 190]],
+                                                  labels=[f"{v['name']} {sysid}"]),
+                         static=True)
+
+    def sample(self, key: str, payload: bytes) -> None:
+        parsed = keys.parse_key(key)
+        if parsed is None:
+            return
+        sysid, program, topic = parsed
+        try:
+            s = json.loads(payload)
+        except ValueError:
+            return
+        t = s.get("t_s")
+        if not isinstance(t, int | float):
+            return
+        with self._lock:
+            b = self._boat(sysid)
+            b.samples += 1
+            self.received += 1
+            self.last_t_s[sysid] = max(t, self.last_t_s.get(sysid, t))
+            self.rec.set_time(TIMELINE, duration=float(t))
+            handler = _HANDLERS.get((program, topic))
+            if handler is not None:
+                handler(self, b, s)
+
+    # ---- sitl ----------------------------------------------------------------------
+    def _truth(self, b: _Boat, s: dict) -> None:
+        log, p = self.rec.log, b.p
+        w, x, y, z = s["q_enu_flu"]
+        pos = [s["x_m"], s["y_m"], s["z_m"]]
+        log(p["body"], rr.Transform3D(translation=pos, quaternion=rr.Quaternion(
+            xyzw=[x, y, z, w])))
+        log(p["psi"], rr.Scalars(s["psi_rad"]))
+        log(p["roll"], rr.Scalars(s["phi_rad"]))
+        log(p["pitch"], rr.Scalars(s["theta_rad"]))
+        log(p["heave"], rr.Scalars(s["z_m"]))
+        t = s["t_s"]
+        if t >= b.next_point_s:
+            b.next_point_s = t + PATH_PERIOD_S
+            b.path.append((s["x_m"], s["y_m"], 0.0))
+        if t >= b.next_log_s and len(b.path) >= 2:
+            b.next_log_s = t + PATH_LOG_PERIOD_S
+            log(p["path"], rr.LineStrips3D([b.path], colors=[[40, 200, 80]], radii=0.02))
+
+    def _esc(self, b: _Boat, s: dict) -> None:
+        if b.vessel is None:
+            return
+        f = np.asarray(s["thrust_n"], dtype=float)
+        origins = np.asarray(b.vessel["thruster_positions_m"], dtype=float)
+        vectors = np.asarray(b.vessel["thruster_directions"], dtype=float) * (
+            f[:, None] * ARROW_M_PER_N)
+        self.rec.log(b.p["thrusters"], rr.Arrows3D(
+            origins=origins, vectors=vectors, colors=[[230, 120, 30]],
+            labels=[f"{i + 1}: {x:+.1f} N" for i, x in enumerate(f)]))
+
+    def _environment(self, b: _Boat, s: dict) -> None:
+        d = b.p["disturbance"]
+        self.rec.log(f"{d}/east", rr.Scalars(s["disturbance_east_n"]))
+        self.rec.log(f"{d}/north", rr.Scalars(s["disturbance_north_n"]))
+
+    def _battery(self, b: _Boat, s: dict) -> None:
+        self.rec.log(b.p["voltage"], rr.Scalars(s["voltage_v"]))
+        self.rec.log(b.p["current"], rr.Scalars(s["current_a"]))
+
+    def _text(self, b: _Boat, s: dict, level: str, text: str) -> None:
+        self.rec.log(b.p["log"], rr.TextLog(text, level=level))
+
+    # ---- autopilot -----------------------------------------------------------------
+    def _reference(self, b: _Boat, s: dict) -> None:
+        log, p = self.rec.log, b.p
+        log(p["reference_point"], rr.Points3D([[s["xd_m"], s["yd_m"], 0.0]],
+                                              colors=[[230, 160, 40]], radii=0.06))
+        log(p["psid"], rr.Scalars(s["psid_rad"]))
+        if s.get("los_x_m") is not None:
+            log(p["los_point"], rr.Points3D([[s["los_x_m"], s["los_y_m"], 0.0]],
+                                            colors=[[220, 50, 200]], radii=0.05))
+
+    def _errors(self, b: _Boat, s: dict) -> None:
+        self.rec.log(b.p["e_xy"], rr.Scalars(s["e_xy_m"]))
+
+    def _allocation(self, b: _Boat, s: dict) -> None:
+        th = b.p["thrust"]
+        for i, f in enumerate(s["thrust_cmd_n"]):
+            self.rec.log(f"{th}/t{i + 1}", rr.Scalars(f))
+        self.rec.log(f"{th}/f_max", rr.Scalars(s["f_max_n"]))
+        self.rec.log(f"{th}/f_min", rr.Scalars(s["f_min_n"]))
+
+    def _plan(self, b: _Boat, s: dict) -> None:
+        pts = np.column_stack([s["x_m"], s["y_m"], np.zeros(len(s["x_m"]))])
+        self.rec.log(b.p["track"], rr.LineStrips3D([pts], colors=[[230, 160, 40]],
+                                                   radii=0.015, labels=[s.get("name", "")]))
+
+
+def _statustext(sink: RerunSink, b: _Boat, s: dict) -> None:
+    level = "ERROR" if s["severity"] <= 3 else "WARN" if s["severity"] <= 4 else "INFO"
+    sink._text(b, s, level, s["text"])
+
+
+def _event(program: str):
+    def handle(sink: RerunSink, b: _Boat, s: dict) -> None:
+        detail = s.get("detail") if "detail" in s else json.dumps(s.get("data", {}))
+        sink._text(b, s, "DEBUG", f"{program}: {s['kind']} {detail}")
+    return handle
+
+
+def _fault(sink: RerunSink, b: _Boat, s: dict) -> None:
+    sink._text(b, s, "WARN", f"sitl: thruster {s['thruster']} {s['mode']}"
+               + (f" {s['value']:g}" if s.get("value") is not None else ""))
+
+
+_HANDLERS = {
+    (keys.SITL, "truth"): RerunSink._truth, (keys.SITL, "esc"): RerunSink._esc,
+    (keys.SITL, "environment"): RerunSink._environment,
+    (keys.SITL, "battery"): RerunSink._battery,
+    (keys.SITL, "events"): _event(keys.SITL), (keys.SITL, "faults"): _fault,
+    (keys.AUTOPILOT, "reference"): RerunSink._reference,
+    (keys.AUTOPILOT, "errors"): RerunSink._errors,
+    (keys.AUTOPILOT, "allocation"): RerunSink._allocation,
+    (keys.AUTOPILOT, "plan"): RerunSink._plan,
+    (keys.AUTOPILOT, "statustext"): _statustext,
+    (keys.AUTOPILOT, "events"): _event(keys.AUTOPILOT),
+}
