@@ -22,8 +22,10 @@ import shlex
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from gcs_scripts.connection import GcsError
 from gcs_scripts.monitor import MonitorResult
@@ -62,7 +64,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
              figures: bool = True, extra_sitl_args: list[str] | None = None,
              instance: int | None = None, sensors: str | None = None,
              telemetry: bool = True, telemetry_endpoint: str | None = None,
-             record: bool = True) -> RehearsalResult:
+             record: bool = True, on_message: Callable[[Any], None] | None = None
+             ) -> RehearsalResult:
     """Run MISSION through both processes and write the report folder `out`.
 
     extra_sitl_args are appended to the simulator's command line (they win over what the
@@ -99,6 +102,8 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                                 speed=speed, instance=instance, autopilot_extra=ap_tel)
             link = connect_gcs(stack)
             sysid = link.target_system
+            if on_message is not None:
+                link.conn.message_hooks.append(lambda _conn, msg: on_message(msg))
             try:
                 if endpoint is not None and record:
                     recorder = start_recorder(folder, endpoint, sysid)

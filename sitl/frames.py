@@ -36,6 +36,18 @@ def R_NB(phi: float, theta: float, psi: float) -> np.ndarray:
     return Rz(psi) @ Rx(phi) @ Ry(theta)
 
 
+def quaternion_enu_flu(phi: float, theta: float, psi: float) -> tuple[float, float, float,
+                                                                     float]:
+    """Unit quaternion (w, x, y, z) of R_NB: qz(psi) * qx(phi) * qy(theta), written out
+    (a few us, no matrices: the telemetry samples it at 50 Hz of sim time)."""
+    cz, sz = math.cos(psi / 2), math.sin(psi / 2)
+    cx, sx = math.cos(phi / 2), math.sin(phi / 2)
+    cy, sy = math.cos(theta / 2), math.sin(theta / 2)
+    # qz * qx = (cz cx, cz sx, sz sx, sz cx); then * qy = (cy, 0, sy, 0)
+    w, x, y, z = cz * cx, cz * sx, sz * sx, sz * cx
+    return (w * cy - y * sy, x * cy - z * sy, w * sy + y * cy, z * cy + x * sy)
+
+
 def R_WB(phi: float, theta: float) -> np.ndarray:
     """Body -> W (horizontal, yawed) rotation: the hull's heel and trim only."""
     return Rx(phi) @ Ry(theta)

@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from links import telemetry as keys
-from sitl.frames import R_NB, quaternion_of_rotation
+from sitl.frames import quaternion_enu_flu
 from sitl.reference import THRUST_DIRECTIONS, thruster_positions
 from sitl.state_index import DISTURBANCE, WATER_CURRENT, WIND, State, Supply
 
@@ -51,7 +51,7 @@ class SitlTelemetry:
                 "u_mps": x[State.U], "v_mps": x[State.V], "w_mps": x[State.W],
                 "p_radps": x[State.P], "q_radps": x[State.Q], "r_radps": x[State.R],
                 "vx_mps": vx, "vy_mps": vy,
-                "q_enu_flu": list(quaternion_of_rotation(R_NB(phi, theta, psi)))})
+                "q_enu_flu": list(quaternion_enu_flu(phi, theta, psi))})
         if pub.due("environment", t_us):
             u = sim.U[0]
             (cx, cy), (wx, wy), (fx, fy) = (u[WATER_CURRENT].tolist(), u[WIND].tolist(),
