@@ -36,6 +36,9 @@ def _imported_packages(path: Path) -> set[str]:
     ("gcs_scripts", {"sitl", "rehearsal", "tests"}),
     ("sitl", {"autopilot", "rehearsal", "gcs_scripts", "tests"}),
     ("datafile", {"sitl", "autopilot", "rehearsal", "gcs_scripts", "links", "tests"}),
+    # the Zenoh edge and the Rerun sink: shared by both programs, they know neither
+    ("telemetry", {"sitl", "autopilot", "rehearsal", "gcs_scripts", "viewer", "tests"}),
+    ("viewer", {"sitl", "autopilot", "rehearsal", "gcs_scripts", "tests"}),
 ])
 def test_package_does_not_import_across_the_boundary(package, forbidden):
     files = sorted((REPO / package).rglob("*.py"))
@@ -46,7 +49,8 @@ def test_package_does_not_import_across_the_boundary(package, forbidden):
 
 #: The autopilot's layers below the MAVLink edge: they talk in typed messages and events.
 PURE_AUTOPILOT = ("core", "control", "planning", "navigation", "vehicle")
-WIRE = {"pymavlink", "socket", "select", "selectors", "asyncio", "mavsdk"}
+WIRE = {"pymavlink", "socket", "select", "selectors", "asyncio", "mavsdk",
+        "zenoh", "rerun", "telemetry", "viewer"}  # telemetry is published at the edge
 
 
 @pytest.mark.parametrize("layer", PURE_AUTOPILOT)
@@ -97,6 +101,14 @@ def test_the_offline_runner_builds_no_controller_of_its_own():
             names |= {a.name for a in node.names}
     assert "Vehicle" in names
     assert not names & {"TrackingController", "EscMonitor", "ControllerConfig"}
+
+
+def test_the_contracts_import_no_bus():
+    """links/ is data both ends import (the key space included): no Zenoh, no Rerun."""
+    files = sorted((REPO / "links").rglob("*.py"))
+    bad = {str(f.relative_to(REPO)): sorted(_imported_packages(f) & {"zenoh", "rerun"})
+           for f in files}
+    assert {k: v for k, v in bad.items() if v} == {}
 
 
 def test_datafile_uses_only_the_standard_library():

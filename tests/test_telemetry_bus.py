@@ -135,7 +135,8 @@ def test_sitl_samples_hold_exactly_the_documented_fields_on_the_rate_grid():
         assert np.allclose(t, np.arange(n) * period, atol=1e-9), name
     esc = by["roboboat/7/sitl/esc"][-1]
     assert esc["pwm_us"] == [1600.0] * 4
-    assert all(20.0 < f < 40.0 for f in esc["thrust_n"])  # 1600 us forward, after spin-up
+    # 1600 us at a full 4S pack: ~6 N forward each (T200 data), the simulator's own value
+    assert esc["thrust_n"] == pytest.approx([6.0] * 4, abs=1.0)
     assert by["roboboat/7/sitl/events"][0]["kind"] == "cast_off"
 
 
