@@ -30,7 +30,7 @@ def main() -> int:
     cfg.insert_json5("listen/endpoints", json.dumps(args.listen or ["tcp/127.0.0.1:0"]))
     cfg.insert_json5("connect/endpoints", json.dumps(args.connect))
     session = zenoh.open(cfg)
-    out = open(args.out, "w")  # noqa: SIM115 (closed below)
+    out = open(args.out, "w")
     last = [time.monotonic()]
 
     def on_sample(s: zenoh.Sample) -> None:
