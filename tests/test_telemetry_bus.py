@@ -387,3 +387,13 @@ def test_a_slow_subscriber_never_blocks_the_publisher(tmp_path):
     assert per_put_us < 200.0
     assert 0 < got < n // 2
     assert not math.isnan(per_put_us)
+
+
+def test_the_docs_table_is_the_key_space():
+    """docs/telemetry.md lists every key as links/telemetry.py defines it."""
+    sys.path.insert(0, str(REPO / "scripts"))
+    try:
+        from telemetry_table import table
+    finally:
+        sys.path.pop(0)
+    assert table() in (REPO / "docs" / "telemetry.md").read_text()
