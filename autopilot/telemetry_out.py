@@ -74,32 +74,26 @@ class AutopilotTelemetry:
                 "battery_current_a": None if cur is None else float(np.sum(cur))})
 
     def _control(self, time_usec: int, t_s: float, out, st, fol) -> None:
-        pub, ref = self.pub, out.ref
-        if pub.due("reference", time_usec):
-            los_x = los_y = None
-            if fol is not None and isinstance(fol.guidance, LosGuidance):
-                p = look_ahead_sample(fol.trajectory.path,
-                                      fol.plan_time(t_s) + fol.guidance.t_lat_s)
-                los_x, los_y = p.x_m, p.y_m
-            pub.put("reference", {"t_s": t_s, "xd_m": ref.x_m, "yd_m": ref.y_m,
-                                  "psid_rad": ref.psi_rad, "vxd_mps": ref.vx_mps,
-                                  "vyd_mps": ref.vy_mps, "los_x_m": los_x, "los_y_m": los_y})
-        if pub.due("errors", time_usec):
-            ex, ey = ref.x_m - float(st[0]), ref.y_m - float(st[1])
-            pub.put("errors", {"t_s": t_s, "e_x_m": ex, "e_y_m": ey, "e_xy_m": math.hypot(ex, ey),
-                               "e_psi_rad": heading_error(ref.psi_rad, float(st[2]))})
-        if pub.due("wrench", time_usec):
-            p, f, c = out.tau_pid, out.tau_ff, out.tau_cmd
-            pub.put("wrench", {"t_s": t_s, "tau_pid_x_n": p.X_n, "tau_pid_y_n": p.Y_n,
-                               "tau_pid_n_nm": p.N_nm, "tau_ff_x_n": f.X_n, "tau_ff_y_n": f.Y_n,
-                               "tau_ff_n_nm": f.N_nm, "tau_x_n": c.X_n, "tau_y_n": c.Y_n,
-                               "tau_n_nm": c.N_nm})
-        if pub.due("allocation", time_usec):
-            pwm = out.pwm_us if out.pwm_us is not None else self.vehicle.last_pwm
-            pub.put("allocation", {
-                "t_s": t_s, "thrust_cmd_n": [float(x) for x in out.forces.f_n],
-                "pwm_us": [float(x) for x in pwm], "saturated": bool(out.forces.saturated),
-                "f_max_n": float(out.f_limits_n[0]), "f_min_n": float(out.f_limits_n[1])})
+        if not self.pub.due("control", time_usec):
+            return
+        ref, p, f, c = out.ref, out.tau_pid, out.tau_ff, out.tau_cmd
+        los_x = los_y = None
+        if fol is not None and isinstance(fol.guidance, LosGuidance):
+            la = look_ahead_sample(fol.trajectory.path, fol.plan_time(t_s) + fol.guidance.t_lat_s)
+            los_x, los_y = la.x_m, la.y_m
+        ex, ey = ref.x_m - float(st[0]), ref.y_m - float(st[1])
+        pwm = out.pwm_us if out.pwm_us is not None else self.vehicle.last_pwm
+        self.pub.put("control", {
+            "t_s": t_s, "xd_m": ref.x_m, "yd_m": ref.y_m, "psid_rad": ref.psi_rad,
+            "vxd_mps": ref.vx_mps, "vyd_mps": ref.vy_mps, "los_x_m": los_x, "los_y_m": los_y,
+            "e_x_m": ex, "e_y_m": ey, "e_xy_m": math.hypot(ex, ey),
+            "e_psi_rad": heading_error(ref.psi_rad, float(st[2])),
+            "tau_pid_x_n": p.X_n, "tau_pid_y_n": p.Y_n, "tau_pid_n_nm": p.N_nm,
+            "tau_ff_x_n": f.X_n, "tau_ff_y_n": f.Y_n, "tau_ff_n_nm": f.N_nm,
+            "tau_x_n": c.X_n, "tau_y_n": c.Y_n, "tau_n_nm": c.N_nm,
+            "thrust_cmd_n": [float(x) for x in out.forces.f_n],
+            "pwm_us": [float(x) for x in pwm], "saturated": bool(out.forces.saturated),
+            "f_max_n": float(out.f_limits_n[0]), "f_min_n": float(out.f_limits_n[1])})
 
     def _plan(self, t_s: float, fol) -> None:
         traj = fol.trajectory

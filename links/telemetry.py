@@ -72,7 +72,7 @@ _T = "simulation time of the sample [s]"
 
 TOPICS: tuple[Topic, ...] = (
     # ---- roboboat-sitl -------------------------------------------------------------
-    Topic(SITL, "truth", 50.0, {
+    Topic(SITL, "truth", 25.0, {
         "t_s": _T,
         "x_m": "east of G [m]", "y_m": "north of G [m]", "z_m": "heave, up [m]",
         "phi_rad": "roll [rad]", "theta_rad": "pitch, bow down [rad]",
@@ -91,7 +91,7 @@ TOPICS: tuple[Topic, ...] = (
         "disturbance_east_n": "disturbance force, east [N]",
         "disturbance_north_n": "disturbance force, north [N]",
     }, "current, wind and the seeded disturbance force acting on the hull"),
-    Topic(SITL, "esc", 20.0, {
+    Topic(SITL, "esc", 10.0, {
         "t_s": _T,
         "pwm_us": "PWM applied, thrusters 1..4 [us]",
         "thrust_n": "thrust delivered, 1..4 [N]",
@@ -118,36 +118,32 @@ TOPICS: tuple[Topic, ...] = (
         "thruster_directions": "4 x unit vector body FLU (positive thrust)",
     }, "static hull geometry, answered to a Zenoh get (the viewer draws the hull)"),
     # ---- roboboat-autopilot --------------------------------------------------------
-    Topic(AUTOPILOT, "estimate", 50.0, {
+    Topic(AUTOPILOT, "estimate", 25.0, {
         "t_s": _T, "x_m": "east [m]", "y_m": "north [m]", "psi_rad": "yaw [rad]",
         "vx_mps": "east velocity [m/s]", "vy_mps": "north velocity [m/s]",
         "r_radps": "yaw rate [rad/s]",
     }, "the state the controller believes (truth, complementary filter or EKF)"),
-    Topic(AUTOPILOT, "reference", 25.0, {
+    Topic(AUTOPILOT, "control", 25.0, {
         "t_s": _T, "xd_m": "reference east [m]", "yd_m": "reference north [m]",
         "psid_rad": "reference heading [rad]", "vxd_mps": "reference east velocity [m/s]",
         "vyd_mps": "reference north velocity [m/s]",
         "los_x_m": "LOS look-ahead point east [m] (null without LOS)",
         "los_y_m": "LOS look-ahead point north [m] (null without LOS)",
-    }, "the reference eta_d and the LOS point, while a reference mode flies"),
-    Topic(AUTOPILOT, "errors", 25.0, {
-        "t_s": _T, "e_x_m": "xd - x [m]", "e_y_m": "yd - y [m]",
+        "e_x_m": "xd - x [m]", "e_y_m": "yd - y [m]",
         "e_xy_m": "planar distance to the reference [m]",
         "e_psi_rad": "shortest psi_d - psi [rad]",
-    }, "tracking errors"),
-    Topic(AUTOPILOT, "wrench", 25.0, {
-        "t_s": _T,
-        "tau_pid_x_n": "PID surge/east force [N]", "tau_pid_y_n": "PID force [N]",
+        "tau_pid_x_n": "PID force X [N]", "tau_pid_y_n": "PID force Y [N]",
         "tau_pid_n_nm": "PID yaw moment [N*m]",
-        "tau_ff_x_n": "feedforward + observer force [N]", "tau_ff_y_n": "[N]",
-        "tau_ff_n_nm": "[N*m]",
-        "tau_x_n": "commanded force [N]", "tau_y_n": "[N]", "tau_n_nm": "[N*m]",
-    }, "tau from PID and feedforward, and their sum (body frame, docs/control.md)"),
-    Topic(AUTOPILOT, "allocation", 25.0, {
-        "t_s": _T, "thrust_cmd_n": "allocated thrusts 1..4 [N]",
+        "tau_ff_x_n": "feedforward + observer X [N]", "tau_ff_y_n": "feedforward Y [N]",
+        "tau_ff_n_nm": "feedforward yaw moment [N*m]",
+        "tau_x_n": "commanded X [N]", "tau_y_n": "commanded Y [N]",
+        "tau_n_nm": "commanded yaw moment [N*m]",
+        "thrust_cmd_n": "allocated thrusts 1..4 [N]",
         "pwm_us": "PWM commanded 1..4 [us]", "saturated": "allocation saturated",
         "f_max_n": "forward thrust limit [N]", "f_min_n": "reverse thrust limit [N]",
-    }, "the allocator's output and the limits it met"),
+    }, "one control step, while a reference mode flies: the reference eta_d and the LOS "
+       "point, the errors, tau from PID and feedforward and their sum (docs/control.md), "
+       "the allocated thrusts, saturation and the limits met"),
     Topic(AUTOPILOT, "status", 5.0, {
         "t_s": _T, "mode": "ArduRover mode name", "mode_number": "custom_mode",
         "armed": "armed", "mission_seq": "current mission item", "mission_count":

@@ -28,12 +28,16 @@ def _finite(v: object) -> object:
     return v
 
 
+#: One encoder for every sample (json.dumps with options builds a new one per call).
+_ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
+
+
 def encode(sample: dict) -> bytes:
     """One JSON object; non-finite numbers become null (JSON has no NaN)."""
     try:
-        return json.dumps(sample, allow_nan=False, separators=(",", ":")).encode()
+        return _ENCODER.encode(sample).encode()
     except ValueError:
-        return json.dumps(_finite(sample), separators=(",", ":")).encode()
+        return _ENCODER.encode(_finite(sample)).encode()
 
 
 class Publisher:

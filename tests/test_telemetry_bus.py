@@ -117,7 +117,7 @@ def test_sitl_samples_hold_exactly_the_documented_fields_on_the_rate_grid():
             tel.frame(k * 10_000, pwm, np.zeros(6))
         tel.event(1.0, "cast_off", "test")
         deadline = time.monotonic() + 3.0
-        want = 101 + 21 + 51 + 21 + 1  # truth, environment, esc (25 Hz), battery, event
+        want = 51 + 21 + 51 + 21 + 1  # truth, environment, esc (25 Hz), battery, event
         while len(got) < want and time.monotonic() < deadline:
             time.sleep(0.01)
     finally:
@@ -126,7 +126,7 @@ def test_sitl_samples_hold_exactly_the_documented_fields_on_the_rate_grid():
     by: dict[str, list[dict]] = {}
     for k, s in got:
         by.setdefault(k, []).append(s)
-    for name, n, period in (("truth", 101, 0.02), ("environment", 21, 0.1), ("esc", 51, 0.04),
+    for name, n, period in (("truth", 51, 0.04), ("environment", 21, 0.1), ("esc", 51, 0.04),
                             ("battery", 21, 0.1)):
         samples = by[f"roboboat/7/sitl/{name}"]
         assert len(samples) == n, name
@@ -296,7 +296,7 @@ def test_rehearsal_rrd_verifies_holds_the_entities_over_the_mission_time(flown):
     assert missing == []
     heave = ents["/plots/boat1/heave_m"]
     assert min(heave) == 0.0
-    assert max(heave) == pytest.approx(DURATION_S, abs=0.021)  # the last 50 Hz sample
+    assert max(heave) == pytest.approx(DURATION_S, abs=0.041)  # the last 25 Hz sample
     assert max(ents["/plots/boat1/e_xy_m"]) == pytest.approx(DURATION_S, abs=0.041)
 
 

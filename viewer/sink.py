@@ -141,24 +141,20 @@ class RerunSink:
         self.rec.log(b.p["log"], rr.TextLog(text, level=level))
 
     # ---- autopilot -----------------------------------------------------------------
-    def _reference(self, b: _Boat, s: dict) -> None:
+    def _control(self, b: _Boat, s: dict) -> None:
         log, p = self.rec.log, b.p
+        log(p["e_xy"], rr.Scalars(s["e_xy_m"]))
+        th = p["thrust"]
+        for i, f in enumerate(s["thrust_cmd_n"]):
+            log(f"{th}/t{i + 1}", rr.Scalars(f))
+        log(f"{th}/f_max", rr.Scalars(s["f_max_n"]))
+        log(f"{th}/f_min", rr.Scalars(s["f_min_n"]))
         log(p["reference_point"], rr.Points3D([[s["xd_m"], s["yd_m"], 0.0]],
                                               colors=[[230, 160, 40]], radii=0.06))
         log(p["psid"], rr.Scalars(s["psid_rad"]))
         if s.get("los_x_m") is not None:
             log(p["los_point"], rr.Points3D([[s["los_x_m"], s["los_y_m"], 0.0]],
                                             colors=[[220, 50, 200]], radii=0.05))
-
-    def _errors(self, b: _Boat, s: dict) -> None:
-        self.rec.log(b.p["e_xy"], rr.Scalars(s["e_xy_m"]))
-
-    def _allocation(self, b: _Boat, s: dict) -> None:
-        th = b.p["thrust"]
-        for i, f in enumerate(s["thrust_cmd_n"]):
-            self.rec.log(f"{th}/t{i + 1}", rr.Scalars(f))
-        self.rec.log(f"{th}/f_max", rr.Scalars(s["f_max_n"]))
-        self.rec.log(f"{th}/f_min", rr.Scalars(s["f_min_n"]))
 
     def _plan(self, b: _Boat, s: dict) -> None:
         pts = np.column_stack([s["x_m"], s["y_m"], np.zeros(len(s["x_m"]))])
@@ -188,9 +184,7 @@ _HANDLERS = {
     (keys.SITL, "environment"): RerunSink._environment,
     (keys.SITL, "battery"): RerunSink._battery,
     (keys.SITL, "events"): _event(keys.SITL), (keys.SITL, "faults"): _fault,
-    (keys.AUTOPILOT, "reference"): RerunSink._reference,
-    (keys.AUTOPILOT, "errors"): RerunSink._errors,
-    (keys.AUTOPILOT, "allocation"): RerunSink._allocation,
+    (keys.AUTOPILOT, "control"): RerunSink._control,
     (keys.AUTOPILOT, "plan"): RerunSink._plan,
     (keys.AUTOPILOT, "statustext"): _statustext,
     (keys.AUTOPILOT, "events"): _event(keys.AUTOPILOT),
