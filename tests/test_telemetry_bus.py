@@ -248,7 +248,7 @@ def test_telemetry_agrees_with_mavlink_at_the_same_sim_time(flown):
     flies on truth) at the same t_s."""
     _res, by, watch, _out = flown
     est = _series(by, 1, "autopilot", "estimate", "x_m", "y_m")
-    assert len(watch.local) > 20
+    assert len(watch.local) >= 10  # streamed on the wall clock: a few Hz
     n = 0
     for t, north, east in watch.local:
         if not est[0, 0] < t < est[-1, 0]:
@@ -256,7 +256,7 @@ def test_telemetry_agrees_with_mavlink_at_the_same_sim_time(flown):
         assert np.interp(t, est[:, 0], est[:, 1]) == pytest.approx(east, abs=5e-3)
         assert np.interp(t, est[:, 0], est[:, 2]) == pytest.approx(north, abs=5e-3)
         n += 1
-    assert n > 20
+    assert n >= 10
     truth = _series(by, 1, "sitl", "truth", "x_m", "y_m", "psi_rad")
     common, i, j = np.intersect1d(truth[:, 0].round(6), est[:, 0].round(6),
                                   return_indices=True)
@@ -347,7 +347,7 @@ def test_two_boats_publish_under_their_own_sysids_without_mixing(tmp_path):
         assert np.all(np.diff(truth[:, 0]) > 0) and np.all(np.diff(est[:, 0]) > 0)
         common, i, j = np.intersect1d(truth[:, 0].round(6), est[:, 0].round(6),
                                       return_indices=True)
-        assert len(common) > 200
+        assert len(common) > 120  # 5 s at 25 Hz
         assert np.max(np.abs(truth[i, 1:] - est[j, 1:])) < 1e-3, sysid
         tracks[sysid] = truth
     a, b = tracks[2], tracks[3]
