@@ -31,6 +31,9 @@ def build_config(opt: TelemetryOptions, program: str, instance: int) -> zenoh.Co
         cfg.insert_json5("mode", '"peer"')
         cfg.insert_json5("scouting/multicast/enabled", "false")
         cfg.insert_json5("connect/retry", json.dumps(_RETRY))
+        # do not wait at open for a peer that is not up yet (0.5 s by default): the
+        # connection is retried in the background
+        cfg.insert_json5("scouting/delay", "0")
     listen, connect = list(opt.listen), list(opt.connect)
     if opt.config_file is None and not listen and not connect:
         if program == keys.SITL:

@@ -25,21 +25,25 @@ def paths(sysid: int) -> dict[str, str]:
         "los_point": f"{w}/los_point",  # Points3D: LOS look-ahead point
         "e_xy": f"{p}/e_xy_m",
         "psi": f"{p}/heading_rad/psi", "psid": f"{p}/heading_rad/psid",
-        "thrust": f"{p}/thrust_n",  # /t1..t4, /f_max, /f_min
-        "roll": f"{p}/attitude_rad/roll", "pitch": f"{p}/attitude_rad/pitch",
+        # multi-series entities (one log per sample): series named in SERIES
+        "thrust": f"{p}/thrust_n",
+        "attitude": f"{p}/attitude_rad",
         "heave": f"{p}/heave_m",
-        "disturbance": f"{p}/disturbance_n",  # /east, /north
+        "disturbance": f"{p}/disturbance_n",
         "voltage": f"{p}/battery/voltage_v", "current": f"{p}/battery/current_a",
         "log": f"log/{b}",  # TextLog: STATUSTEXT and events
     }
+
+
+#: The series of the multi-series entities, in the order of their values.
+SERIES = {"thrust": ("thruster 1", "thruster 2", "thruster 3", "thruster 4", "f_max",
+                     "f_min"),
+          "attitude": ("roll", "pitch"), "disturbance": ("east", "north")}
 
 
 #: Paths a recording of one boat holds once it has flown a reference (the test checks).
 def documented(sysid: int) -> list[str]:
     p = paths(sysid)
     return [p[k] for k in ("body", "hull", "thrusters", "path", "track", "reference_point",
-                           "e_xy", "psi", "psid", "roll", "pitch", "heave", "voltage",
-                           "current", "log")] + [
-        f"{p['thrust']}/t{i}" for i in range(1, 5)] + [
-        f"{p['thrust']}/f_max", f"{p['thrust']}/f_min",
-        f"{p['disturbance']}/east", f"{p['disturbance']}/north"]
+                           "los_point", "e_xy", "psi", "psid", "thrust", "attitude",
+                           "heave", "disturbance", "voltage", "current", "log")]

@@ -12,7 +12,7 @@ import numpy as np
 import rerun as rr
 
 from links import telemetry as keys
-from viewer.entities import TIMELINE, paths
+from viewer.entities import SERIES, TIMELINE, paths
 
 #: Thruster arrow length per newton [m/N] (40 N: 0.4 m, about half the beam).
 ARROW_M_PER_N = 0.01
@@ -57,12 +57,12 @@ class RerunSink:
 
     def _static_series(self, b: _Boat) -> None:
         log, p = self.rec.log, b.p
-        for i in range(1, 5):
-            log(f"{p['thrust']}/t{i}", rr.SeriesLines(names=f"thruster {i}", widths=1.5),
-                static=True)
-        for name in ("f_max", "f_min"):
-            log(f"{p['thrust']}/{name}", rr.SeriesLines(colors=[200, 60, 60], names=name,
-                                                        widths=1.0), static=True)
+        thrust_colors = [[31, 119, 180], [44, 160, 44], [148, 103, 189], [140, 86, 75],
+                         [200, 60, 60], [200, 60, 60]]
+        log(p["thrust"], rr.SeriesLines(names=SERIES["thrust"], colors=thrust_colors),
+            static=True)
+        for name in ("attitude", "disturbance"):
+            log(p[name], rr.SeriesLines(names=SERIES[name]), static=True)
         log(p["psid"], rr.SeriesLines(colors=[230, 160, 40], names="psi_d"), static=True)
         log(p["psi"], rr.SeriesLines(colors=[60, 130, 230], names="psi"), static=True)
 
@@ -106,8 +106,7 @@ class RerunSink:
         log(p["body"], rr.Transform3D(translation=pos, quaternion=rr.Quaternion(
             xyzw=[x, y, z, w])))
         log(p["psi"], rr.Scalars(s["psi_rad"]))
-        log(p["roll"], rr.Scalars(s["phi_rad"]))
-        log(p["pitch"], rr.Scalars(s["theta_rad"]))
+        log(p["attitude"], rr.Scalars([s["phi_rad"], s["theta_rad"]]))
         log(p["heave"], rr.Scalars(s["z_m"]))
         t = s["t_s"]
         if t >= b.next_point_s:
@@ -129,9 +128,8 @@ class RerunSink:
             labels=[f"{i + 1}: {x:+.1f} N" for i, x in enumerate(f)]))
 
     def _environment(self, b: _Boat, s: dict) -> None:
-        d = b.p["disturbance"]
-        self.rec.log(f"{d}/east", rr.Scalars(s["disturbance_east_n"]))
-        self.rec.log(f"{d}/north", rr.Scalars(s["disturbance_north_n"]))
+        self.rec.log(b.p["disturbance"], rr.Scalars([s["disturbance_east_n"],
+                                                     s["disturbance_north_n"]]))
 
     def _battery(self, b: _Boat, s: dict) -> None:
         self.rec.log(b.p["voltage"], rr.Scalars(s["voltage_v"]))
@@ -144,11 +142,7 @@ class RerunSink:
     def _control(self, b: _Boat, s: dict) -> None:
         log, p = self.rec.log, b.p
         log(p["e_xy"], rr.Scalars(s["e_xy_m"]))
-        th = p["thrust"]
-        for i, f in enumerate(s["thrust_cmd_n"]):
-            log(f"{th}/t{i + 1}", rr.Scalars(f))
-        log(f"{th}/f_max", rr.Scalars(s["f_max_n"]))
-        log(f"{th}/f_min", rr.Scalars(s["f_min_n"]))
+        log(p["thrust"], rr.Scalars([*s["thrust_cmd_n"], s["f_max_n"], s["f_min_n"]]))
         log(p["reference_point"], rr.Points3D([[s["xd_m"], s["yd_m"], 0.0]],
                                               colors=[[230, 160, 40]], radii=0.06))
         log(p["psid"], rr.Scalars(s["psid_rad"]))
