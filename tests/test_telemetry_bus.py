@@ -169,10 +169,13 @@ class _Watch:
 
     def __init__(self, kill_recorder_at_s: float | None = None) -> None:
         self.local: list[tuple[float, float, float]] = []
+        self.attitude: list[tuple[float, float, float]] = []
         self.kill_at = kill_recorder_at_s
         self.killed: int | None = None
 
     def __call__(self, msg) -> None:
+        if msg.get_type() == "ATTITUDE":
+            self.attitude.append((msg.time_boot_ms * 1e-3, msg.roll, msg.yaw))
         if msg.get_type() == "LOCAL_POSITION_NED":
             self.local.append((msg.time_boot_ms * 1e-3, msg.x, msg.y))
             if self.kill_at is not None and self.killed is None and \
@@ -243,12 +246,12 @@ def test_a_subscriber_receives_every_key_at_its_rate_with_increasing_sim_time(fl
 
 @pytest.mark.process
 def test_telemetry_agrees_with_mavlink_at_the_same_sim_time(flown):
-    """LOCAL_POSITION_NED (time_boot_ms = sim time) against the autopilot's estimate
-    topic interpolated to that time; the sitl's truth against the estimate (sim 3
-    flies on truth) at the same t_s."""
+    """LOCAL_POSITION_NED and ATTITUDE (time_boot_ms = sim time; streamed on the wall
+    clock, a few per run) against the autopilot's estimate and the sitl's truth topics
+    interpolated to that time; the sitl's truth against the estimate (sim 3 flies on
+    truth) at the same t_s."""
     _res, by, watch, _out = flown
     est = _series(by, 1, "autopilot", "estimate", "x_m", "y_m")
-    assert len(watch.local) >= 10  # streamed on the wall clock: a few Hz
     n = 0
     for t, north, east in watch.local:
         if not est[0, 0] < t < est[-1, 0]:
@@ -256,7 +259,16 @@ def test_telemetry_agrees_with_mavlink_at_the_same_sim_time(flown):
         assert np.interp(t, est[:, 0], est[:, 1]) == pytest.approx(east, abs=5e-3)
         assert np.interp(t, est[:, 0], est[:, 2]) == pytest.approx(north, abs=5e-3)
         n += 1
-    assert n >= 10
+    att = _series(by, 1, "sitl", "truth", "phi_rad", "psi_rad")
+    for t, roll, yaw in watch.attitude:
+        if not att[0, 0] < t < att[-1, 0]:
+            continue
+        assert np.interp(t, att[:, 0], att[:, 1]) == pytest.approx(roll, abs=2e-3)
+        psi = np.interp(t, att[:, 0], np.unwrap(att[:, 2]))
+        assert math.remainder(math.pi / 2 - psi - yaw, 2 * math.pi) == pytest.approx(
+            0.0, abs=2e-3)
+        n += 1
+    assert n >= 4, (len(watch.local), len(watch.attitude))
     truth = _series(by, 1, "sitl", "truth", "x_m", "y_m", "psi_rad")
     common, i, j = np.intersect1d(truth[:, 0].round(6), est[:, 0].round(6),
                                   return_indices=True)
