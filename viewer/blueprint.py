@@ -5,12 +5,16 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
+from viewer.entities import boat
 
-def blueprint(sysids: list[int] | None = None) -> rrb.Blueprint:
-    """One 3-D view of every boat; time series of every boat, grouped by quantity."""
+
+def blueprint(sysids: list[int]) -> rrb.Blueprint:
+    """One 3-D view of every boat; time series of the boats `sysids`, grouped by
+    quantity (entity filters take no wildcard in the middle, so boats are listed; the
+    live viewer sends a new blueprint when it hears a new boat)."""
     def series(name: str, title: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(origin="/plots", name=title,
-                                  contents=[f"+ /plots/*/{name}/**", f"+ /plots/*/{name}"])
+        return rrb.TimeSeriesView(origin="/plots", name=title, contents=[
+            f"+ /plots/{boat(s)}/{name}/**" for s in sysids])
 
     return rrb.Blueprint(
         rrb.Horizontal(

@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"roboboat-view: cannot open the Zenoh session: {exc}", file=sys.stderr)
         return 2
     rec = rr.RecordingStream("roboboat", recording_id=None)
-    bp = blueprint(args.sysid or None)
+    bp = blueprint(sorted(args.sysid) or [1])
     if args.save:
         rec.save(args.save, default_blueprint=bp)
     if args.serve:
@@ -117,11 +117,16 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda s, _f: stop.append(s))
     signal.signal(signal.SIGTERM, lambda s, _f: stop.append(s))
     have_vessel: set[int] = set()
+    shown = set(args.sysid) or {1}  # the boats the blueprint plots
     ready_pending = args.ready
     deadline = time.monotonic() + args.ready_timeout
     try:
         while not stop:
-            for sysid in sorted(wanted | set(sink.boats())):
+            heard = set(sink.boats())
+            if not heard <= shown:
+                shown |= heard
+                rec.send_blueprint(blueprint(sorted(shown)))
+            for sysid in sorted(wanted | heard):
                 if sysid not in have_vessel:
                     v = _query(session, keys.key(sysid, keys.SITL, "vessel"))
                     if v is not None:
