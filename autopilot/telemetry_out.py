@@ -14,6 +14,7 @@ import numpy as np
 from autopilot.control.los import LosGuidance, heading_error
 from autopilot.core.trajectory import look_ahead_sample
 from autopilot.vehicle import events as ev
+from autopilot.vehicle.modes import ModeReason
 from links import telemetry as keys
 from links.gcs import Mode
 
@@ -42,10 +43,6 @@ class AutopilotTelemetry:
         self._follower: object | None = None
         pub.answer("info", lambda: {"sysid": pub.sysid})
 
-    def _follower_now(self):
-        b = self.vehicle._mode_behaviour()
-        return getattr(b, "follower", None) if b is not None else None
-
     def frame(self, time_usec: int) -> None:
         """After Vehicle.on_frame answered the frame at time_usec."""
         pub, v, t_s = self.pub, self.vehicle, time_usec * 1e-6
@@ -55,7 +52,7 @@ class AutopilotTelemetry:
             pub.put("estimate", {"t_s": t_s, "x_m": x, "y_m": y, "psi_rad": psi,
                                  "vx_mps": vx, "vy_mps": vy, "r_radps": r})
         out = v.last_output
-        fol = self._follower_now()
+        fol = v.follower
         if fol is not None and fol is not self._follower:
             self._plan(t_s, fol)
         self._follower = fol
@@ -66,7 +63,8 @@ class AutopilotTelemetry:
             cur = v.current_a
             pub.put("status", {
                 "t_s": t_s, "mode": _mode_name(v.mode), "mode_number": int(v.mode),
-                "armed": bool(v.armed), "mission_seq": int(getattr(v.mission, "current_seq",
+                "armed": bool(v.armed), "mode_reason": _reason_name(v.modes.reason),
+                "sim_alive": bool(v.sim_alive), "mission_seq": int(getattr(v.mission, "current_seq",
                                                                    0) or 0),
                 "mission_count": int(v.mission.count()) if hasattr(v.mission, "count") else 0,
                 "mission_active": bool(v.mission_active()), "failed_thrusters": failed,
@@ -113,6 +111,13 @@ class AutopilotTelemetry:
                 t = data.pop("t_s")
                 kind = _snake(type(e).__name__)
                 self.pub.put("events", {"t_s": t, "kind": kind, "data": data})
+
+
+def _reason_name(reason: int) -> str:
+    try:
+        return ModeReason(reason).name
+    except ValueError:
+        return str(reason)
 
 
 def _snake(name: str) -> str:

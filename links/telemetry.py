@@ -146,12 +146,14 @@ TOPICS: tuple[Topic, ...] = (
        "the allocated thrusts, saturation and the limits met"),
     Topic(AUTOPILOT, "status", 5.0, {
         "t_s": _T, "mode": "ArduRover mode name", "mode_number": "custom_mode",
-        "armed": "armed", "mission_seq": "current mission item", "mission_count":
+        "armed": "armed", "mode_reason": "why the mode last changed (GCS_COMMAND, "
+        "MISSION_END, FAILSAFE, ...)", "sim_alive": "simulator frames arriving",
+        "mission_seq": "current mission item", "mission_count":
         "items in the mission", "mission_active": "AUTO flying a plan",
         "failed_thrusters": "thrusters excluded from allocation (1..4)",
         "battery_voltage_v": "measured pack voltage [V]",
         "battery_current_a": "measured pack current [A]",
-    }, "mode, arming, mission progress and failsafe inputs"),
+    }, "mode, arming, mission progress, failsafe causes and inputs"),
     Topic(AUTOPILOT, "statustext", 0.0, {
         "t_s": _T, "severity": "MAV_SEVERITY", "text": "the text",
     }, "every STATUSTEXT the vehicle sends"),

@@ -41,6 +41,7 @@ def test_every_field_name_carries_its_si_unit_and_every_sample_its_sim_time():
     unitless = {"q_enu_flu", "rpm", "soc", "thruster", "mode", "value", "kind", "detail",
                 "data", "saturated", "armed", "mode_number", "mission_seq", "mission_count",
                 "mission_active", "failed_thrusters", "severity", "text", "name", "sysid",
+                "mode_reason", "sim_alive",
                 "thruster_directions"}
     for t in keys.TOPICS:
         if t.rate_hz is not None:

@@ -426,6 +426,13 @@ class Vehicle(AutoPlans, OperatorCommands):
     def _mode_behaviour(self) -> Behaviour | None:
         return self.auto if self.mode == Mode.AUTO else self.behaviour
 
+    @property
+    def follower(self):
+        """The trajectory the mode flies now (behaviours.base.Follower), or None: what
+        the telemetry edge reads the reference track and the LOS point from."""
+        b = self._mode_behaviour()
+        return getattr(b, "follower", None) if b is not None else None
+
     def mission_start(self) -> str | None:
         """MISSION_START: AUTO from the current item; returns the refusal's reason or None."""
         problem = self.plan_problem()
