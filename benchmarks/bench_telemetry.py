@@ -7,6 +7,11 @@ sitl <-> autopilot ping-pong, where both publishers sit), over thesis sim 3; on 
 loaded machine wall time is noisy, so the CPU time of the children (sitl + autopilot
 [+ recorder], start-up included, so an upper bound) per frame is reported too.
 
+Because wall time on a shared machine is noisy, the publishers' own cost is also
+measured in-process, where load matters less: the sitl's edge stepped frame by frame
+beside the simulator, the autopilot's beside the offline runner's vehicle (sim 3),
+each into a real Zenoh session, as a fraction of one lockstep frame.
+
     python benchmarks/bench_telemetry.py [--duration S] [--repeats N]
 """
 
@@ -42,6 +47,60 @@ def frames_per_s(out: Path, duration_s: float, **kw: bool) -> tuple[float, float
     return float(summary["lockstep_frames_per_s"]), cpu_us
 
 
+def edge_cost_us() -> tuple[float, float]:
+    """(sitl, autopilot) telemetry work per 100 Hz frame [us], in-process."""
+    import time
+
+    import numpy as np
+
+    import autopilot.vehicle.vehicle as vehicle_module
+    from autopilot.telemetry_out import AutopilotTelemetry
+    from rehearsal.offline import run_offline
+    from rehearsal.scenario import load_scenario
+    from sitl.sensors import sample_truth
+    from sitl.simulator import Simulator
+    from sitl.telemetry_out import SitlTelemetry
+    from telemetry.options import TelemetryOptions
+    from telemetry.publisher import Publisher
+    from telemetry.session import open_session
+
+    session = open_session(TelemetryOptions(listen=("tcp/127.0.0.1:0",)), "sitl", 0)
+    sim = Simulator()
+    sitl = SitlTelemetry(Publisher(session, 1, "sitl"), sim)
+    pwm = np.full(4, 1600.0)
+    spent, n = 0.0, 4000
+    for k in range(n):
+        sim.step(pwm, 2)
+        planar = sample_truth(sim, k * 10_000).planar
+        t0 = time.perf_counter()
+        sitl.frame(k * 10_000, pwm, planar)
+        spent += time.perf_counter() - t0
+    sitl_us = spent / n * 1e6
+    pub = Publisher(session, 1, "autopilot")
+    acc = [0.0, 0]
+    edges: dict[int, AutopilotTelemetry] = {}
+    on_frame = vehicle_module.Vehicle.on_frame
+
+    def timed(self, frame):
+        pwm_out = on_frame(self, frame)
+        if pwm_out is not None:
+            edge = edges.setdefault(id(self), AutopilotTelemetry(pub, self))
+            t0 = time.perf_counter()
+            edge.frame(frame.time_usec)
+            acc[0] += time.perf_counter() - t0
+        acc[1] += 1
+        return pwm_out
+
+    vehicle_module.Vehicle.on_frame = timed
+    try:
+        run_offline(load_scenario(REPO / "missions" / "thesis" / "sim3.toml"))
+    finally:
+        vehicle_module.Vehicle.on_frame = on_frame
+        pub.close()
+        sitl.pub.close()
+    return sitl_us, acc[0] / acc[1] * 1e6
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="sim seconds of sim 3")
@@ -64,6 +123,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"telemetry {name:14s}: median {med:5.0f} frames/s ({(med / off - 1) * 100:+5.1f} %)"
               f", best {best:5.0f} ({(best / off_best - 1) * 100:+5.1f} %), CPU {c:5.0f} us/frame "
               f"({(c / off_cpu - 1) * 100:+5.1f} %); runs " + ", ".join(f"{v:.0f}" for v in vals))
+    sitl_us, ap_us = edge_cost_us()
+    frame_us = 1e6 / off_best
+    print(f"in-process publishers: sitl {sitl_us:.1f} us + autopilot {ap_us:.1f} us per frame "
+          f"= {(sitl_us + ap_us) / frame_us * 100:.1f} % of a lockstep frame "
+          f"({frame_us:.0f} us at the best 'off' run)")
     return 0
 
 

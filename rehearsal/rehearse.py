@@ -64,7 +64,7 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
              figures: bool = True, extra_sitl_args: list[str] | None = None,
              instance: int | None = None, sensors: str | None = None,
              telemetry: bool = True, telemetry_endpoint: str | None = None,
-             record: bool = True, on_message: Callable[[Any], None] | None = None
+             record: bool = False, on_message: Callable[[Any], None] | None = None
              ) -> RehearsalResult:
     """Run MISSION through both processes and write the report folder `out`.
 
@@ -75,7 +75,9 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
     EKF; by default thesis scenarios fly on truth (the reproduction), everything else on
     rehearsal.mission.DEFAULT_SENSORS.
     telemetry: both programs publish on Zenoh at telemetry_endpoint (default: 7447 + 10 N
-    when free, rehearsal.recording); record: DIR/rehearsal.rrd through roboboat-view.
+    when free, rehearsal.recording); record: DIR/rehearsal.rrd through roboboat-view (the
+    command line records by default; a caller asks for it, since on two cores the
+    recorder takes CPU from the lockstep pair, docs/telemetry.md#cost).
     """
     mission = load_mission(mission_path)
     sensor_name = sensors_for(mission, sensors)

@@ -216,7 +216,7 @@ def flown(tmp_path_factory):
         res = rehearse(SIM3, tmp / "run", duration_s=DURATION_S, figures=False,
                        telemetry_endpoint=f"tcp/127.0.0.1:{bus_port}",
                        extra_sitl_args=["--telemetry-connect", f"tcp/127.0.0.1:{sub_port}"],
-                       on_message=watch)
+                       record=True, on_message=watch)
     finally:
         assert sub.stop(10.0) == 0, sub.tail()
     return res, _samples(tmp / "samples.jsonl"), watch, tmp / "run"
@@ -321,7 +321,8 @@ def test_metrics_are_identical_with_telemetry_off_or_the_sink_killed(flown, tmp_
     assert off.telemetry["endpoint"] is None and not (tmp_path / "off" / "rehearsal.rrd").exists()
     watch = _Watch(kill_recorder_at_s=3.0)
     killed = rehearse(SIM3, tmp_path / "killed", duration_s=DURATION_S, figures=False,
-                      telemetry_endpoint=f"tcp/127.0.0.1:{free_port('tcp')}", on_message=watch)
+                      telemetry_endpoint=f"tcp/127.0.0.1:{free_port('tcp')}", record=True,
+                      on_message=watch)
     assert watch.killed is not None and killed.telemetry["recording"] is None
     ref = without_wall_clock(res_on.metrics)
     assert without_wall_clock(off.metrics) == ref

@@ -141,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"roboboat-view: no answer from boats {sorted(wanted - have_vessel)} "
                       f"within {args.ready_timeout:g} s", file=sys.stderr)
                 return 1
+            sink.flush()
             time.sleep(POLL_S)
         end = time.monotonic() + DRAIN_MAX_S
         while time.monotonic() < end and time.monotonic() - last_rx[0] < DRAIN_QUIET_S:
@@ -148,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         sub.undeclare()
         session.close()
+        sink.flush()
         rec.flush()
         rec.disconnect()
     print(f"roboboat-view: {sink.received} samples from boats {sink.boats()}"

@@ -34,15 +34,35 @@ class _Boat:
 
 class RerunSink:
     """`sample(key, payload)` for every Zenoh sample; `vessel(sysid, data)` when the
-    sitl's geometry arrives."""
+    sitl's geometry arrives; `flush()` now and then (the owner's loop): time series are
+    sent in columns, a few hundred rows per call instead of one log per value, which is
+    what keeps the recorder's CPU small beside a lockstep run."""
 
     def __init__(self, rec: rr.RecordingStream) -> None:
         self.rec = rec
         self._boats: dict[int, _Boat] = {}
+        self._series: dict[str, tuple[list[float], list]] = {}
         self._lock = threading.Lock()
         self.received = 0
         self.last_t_s: dict[int, float] = {}
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+
+    def _scalar(self, entity: str, t_s: float, value) -> None:
+        ts, vals = self._series.setdefault(entity, ([], []))
+        ts.append(t_s)
+        vals.append(value)
+
+    def flush(self) -> None:
+        """Send the buffered time series (one send_columns per entity)."""
+        with self._lock:
+            series, self._series = self._series, {}
+        for entity, (ts, vals) in series.items():
+            arr = np.asarray(vals, dtype=float)
+            cols = rr.Scalars.columns(scalars=arr.ravel())
+            if arr.ndim == 2:
+                cols = cols.partition([arr.shape[1]] * arr.shape[0])
+            self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=ts)],
+                                  columns=cols)
 
     def boats(self) -> list[int]:
         with self._lock:
@@ -105,10 +125,10 @@ class RerunSink:
         pos = [s["x_m"], s["y_m"], s["z_m"]]
         log(p["body"], rr.Transform3D(translation=pos, quaternion=rr.Quaternion(
             xyzw=[x, y, z, w])))
-        log(p["psi"], rr.Scalars(s["psi_rad"]))
-        log(p["attitude"], rr.Scalars([s["phi_rad"], s["theta_rad"]]))
-        log(p["heave"], rr.Scalars(s["z_m"]))
         t = s["t_s"]
+        self._scalar(p["psi"], t, s["psi_rad"])
+        self._scalar(p["attitude"], t, [s["phi_rad"], s["theta_rad"]])
+        self._scalar(p["heave"], t, s["z_m"])
         if t >= b.next_point_s:
             b.next_point_s = t + PATH_PERIOD_S
             b.path.append((s["x_m"], s["y_m"], 0.0))
@@ -128,12 +148,12 @@ class RerunSink:
             labels=[f"{i + 1}: {x:+.1f} N" for i, x in enumerate(f)]))
 
     def _environment(self, b: _Boat, s: dict) -> None:
-        self.rec.log(b.p["disturbance"], rr.Scalars([s["disturbance_east_n"],
-                                                     s["disturbance_north_n"]]))
+        self._scalar(b.p["disturbance"], s["t_s"], [s["disturbance_east_n"],
+                                                    s["disturbance_north_n"]])
 
     def _battery(self, b: _Boat, s: dict) -> None:
-        self.rec.log(b.p["voltage"], rr.Scalars(s["voltage_v"]))
-        self.rec.log(b.p["current"], rr.Scalars(s["current_a"]))
+        self._scalar(b.p["voltage"], s["t_s"], s["voltage_v"])
+        self._scalar(b.p["current"], s["t_s"], s["current_a"])
 
     def _text(self, b: _Boat, s: dict, level: str, text: str) -> None:
         self.rec.log(b.p["log"], rr.TextLog(text, level=level))
@@ -141,11 +161,12 @@ class RerunSink:
     # ---- autopilot -----------------------------------------------------------------
     def _control(self, b: _Boat, s: dict) -> None:
         log, p = self.rec.log, b.p
-        log(p["e_xy"], rr.Scalars(s["e_xy_m"]))
-        log(p["thrust"], rr.Scalars([*s["thrust_cmd_n"], s["f_max_n"], s["f_min_n"]]))
+        t = s["t_s"]
+        self._scalar(p["e_xy"], t, s["e_xy_m"])
+        self._scalar(p["thrust"], t, [*s["thrust_cmd_n"], s["f_max_n"], s["f_min_n"]])
+        self._scalar(p["psid"], t, s["psid_rad"])
         log(p["reference_point"], rr.Points3D([[s["xd_m"], s["yd_m"], 0.0]],
                                               colors=[[230, 160, 40]], radii=0.06))
-        log(p["psid"], rr.Scalars(s["psid_rad"]))
         if s.get("los_x_m") is not None:
             log(p["los_point"], rr.Points3D([[s["los_x_m"], s["los_y_m"], 0.0]],
                                             colors=[[220, 50, 200]], radii=0.05))
