@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,6 +26,33 @@ if TYPE_CHECKING:
 
 #: Points the reference track is sampled at when a new one starts (the `plan` topic).
 PLAN_POINTS = 400
+#: MAV_CMD numbers of the fence items (common.xml; docs/ardurover.md).
+FENCE_VERTEX_INCLUSION, FENCE_VERTEX_EXCLUSION = 5001, 5002
+FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = 5003, 5004
+#: mission_type of the fence list (MAV_MISSION_TYPE_FENCE).
+FENCE_TYPE = 1
+
+
+def fence_shapes(items, local_m: Callable[[float, float], tuple[float, float]]) -> dict:
+    """The fence list as local ENU shapes: polygons (consecutive vertex items, param1 =
+    vertex count) and circles (param1 = radius [m]), each inclusion or exclusion."""
+    polygons, circles = [], []
+    i = 0
+    while i < len(items):
+        it = items[i]
+        if it.command in (FENCE_VERTEX_INCLUSION, FENCE_VERTEX_EXCLUSION):
+            n = max(1, int(it.param1))
+            pts = [list(local_m(v.x * 1e-7, v.y * 1e-7)) for v in items[i:i + n]]
+            polygons.append({"inclusion": it.command == FENCE_VERTEX_INCLUSION,
+                             "xy_m": pts})
+            i += n
+            continue
+        if it.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):
+            x, y = local_m(it.x * 1e-7, it.y * 1e-7)
+            circles.append({"inclusion": it.command == FENCE_CIRCLE_INCLUSION,
+                            "x_m": x, "y_m": y, "radius_m": float(it.param1)})
+        i += 1
+    return {"polygons": polygons, "circles": circles}
 
 
 def _mode_name(mode: int) -> str:
@@ -41,7 +69,14 @@ class AutopilotTelemetry:
         self.pub = pub
         self.vehicle = vehicle
         self._follower: object | None = None
+        self._fence_changed = True  # published once the origin is known, then on change
         pub.answer("info", lambda: {"sysid": pub.sysid})
+        if hasattr(vehicle.mission, "add_change_listener"):
+            vehicle.mission.add_change_listener(self._on_list_changed)
+
+    def _on_list_changed(self, mission_type: int) -> None:
+        if mission_type == FENCE_TYPE:
+            self._fence_changed = True
 
     def frame(self, time_usec: int) -> None:
         """After Vehicle.on_frame answered the frame at time_usec."""
@@ -51,6 +86,10 @@ class AutopilotTelemetry:
             x, y, psi, vx, vy, r = (float(a) for a in st)
             pub.put("estimate", {"t_s": t_s, "x_m": x, "y_m": y, "psi_rad": psi,
                                  "vx_mps": vx, "vy_mps": vy, "r_radps": r})
+        if self._fence_changed and v.origin is not None and hasattr(v.mission, "items"):
+            self._fence_changed = False
+            pub.put("fence", {"t_s": t_s, **fence_shapes(v.mission.items(FENCE_TYPE),
+                                                         v.local_m)})
         out = v.last_output
         fol = v.follower
         if fol is not None and fol is not self._follower:

@@ -161,6 +161,10 @@ TOPICS: tuple[Topic, ...] = (
         "t_s": _T, "kind": "state_changed, item_reached, plan_progressed, home_set, "
         "thruster_failed, ...", "data": "the event's fields",
     }, "vehicle events as data (autopilot/vehicle/events.py)"),
+    Topic(AUTOPILOT, "fence", 0.0, {
+        "t_s": _T, "polygons": "list of {inclusion, xy_m: [[x, y], ...]} [m] ENU",
+        "circles": "list of {inclusion, x_m, y_m, radius_m} [m] ENU",
+    }, "the geofence, when the origin is known and each time the fence list changes"),
     Topic(AUTOPILOT, "info", None, {"sysid": "the vehicle's MAVLink system id"},
           "answered to a Zenoh get (a sink knows the autopilot is reachable)"),
     Topic(AUTOPILOT, "plan", 0.0, {

@@ -41,7 +41,7 @@ def test_every_field_name_carries_its_si_unit_and_every_sample_its_sim_time():
     unitless = {"q_enu_flu", "rpm", "soc", "thruster", "mode", "value", "kind", "detail",
                 "data", "saturated", "armed", "mode_number", "mission_seq", "mission_count",
                 "mission_active", "failed_thrusters", "severity", "text", "name", "sysid",
-                "mode_reason", "sim_alive",
+                "mode_reason", "sim_alive", "polygons", "circles",
                 "thruster_directions"}
     for t in keys.TOPICS:
         if t.rate_hz is not None:
@@ -411,3 +411,22 @@ def test_the_docs_table_is_the_key_space():
     finally:
         sys.path.pop(0)
     assert table() in (REPO / "docs" / "telemetry.md").read_text()
+
+
+def test_the_fence_list_becomes_local_polygons_and_circles():
+    """Consecutive vertex items make one polygon (param1 = its vertex count), a circle
+    item its centre and radius; inclusion and exclusion are kept apart."""
+    from autopilot.mavlink.mission_store import MissionItem
+    from autopilot.telemetry_out import fence_shapes
+
+    def item(seq: int, cmd: int, p1: float, lat: float, lon: float) -> MissionItem:
+        return MissionItem(seq, 0, cmd, param1=p1, x=round(lat * 1e7), y=round(lon * 1e7))
+
+    square = [item(k, 5001, 4, lat, lon) for k, (lat, lon) in
+              enumerate([(0.0, 0.0), (0.0, 1.0), (1.0, 1.0), (1.0, 0.0)])]
+    items = [*square, item(4, 5004, 2.5, 0.5, 0.5), item(5, 5000, 0, 0.2, 0.2)]
+    shapes = fence_shapes(items, lambda lat, lon: (100.0 * lon, 100.0 * lat))  # E, N
+    assert shapes["polygons"] == [{"inclusion": True, "xy_m": [[0.0, 0.0], [100.0, 0.0],
+                                                               [100.0, 100.0], [0.0, 100.0]]}]
+    assert shapes["circles"] == [{"inclusion": False, "x_m": 50.0, "y_m": 50.0,
+                                  "radius_m": 2.5}]

@@ -23,6 +23,7 @@ def paths(sysid: int) -> dict[str, str]:
         "track": f"{w}/track",  # LineStrips3D: the reference track (autopilot/plan)
         "reference_point": f"{w}/reference_point",  # Points3D: eta_d
         "los_point": f"{w}/los_point",  # Points3D: LOS look-ahead point
+        "fence": f"{w}/fence",  # LineStrips3D: geofence polygons and circles
         "e_xy": f"{p}/e_xy_m",
         "psi": f"{p}/heading_rad/psi", "psid": f"{p}/heading_rad/psid",
         # multi-series entities (one log per sample): series named in SERIES

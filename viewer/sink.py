@@ -171,6 +171,21 @@ class RerunSink:
             log(p["los_point"], rr.Points3D([[s["los_x_m"], s["los_y_m"], 0.0]],
                                             colors=[[220, 50, 200]], radii=0.05))
 
+    def _fence(self, b: _Boat, s: dict) -> None:
+        strips, colors = [], []
+        for poly in s["polygons"]:
+            pts = [[x, y, 0.0] for x, y in poly["xy_m"]]
+            strips.append(pts + pts[:1])
+            colors.append([60, 200, 60] if poly["inclusion"] else [220, 40, 40])
+        a = np.linspace(0.0, 2 * np.pi, 65)
+        for c in s["circles"]:
+            r = c["radius_m"]
+            strips.append(np.column_stack([c["x_m"] + r * np.cos(a), c["y_m"] + r * np.sin(a),
+                                           np.zeros_like(a)]))
+            colors.append([60, 200, 60] if c["inclusion"] else [220, 40, 40])
+        self.rec.log(b.p["fence"], rr.LineStrips3D(strips, colors=colors, radii=0.03)
+                     if strips else rr.Clear(recursive=False))
+
     def _plan(self, b: _Boat, s: dict) -> None:
         pts = np.column_stack([s["x_m"], s["y_m"], np.zeros(len(s["x_m"]))])
         self.rec.log(b.p["track"], rr.LineStrips3D([pts], colors=[[230, 160, 40]],
@@ -201,6 +216,7 @@ _HANDLERS = {
     (keys.SITL, "events"): _event(keys.SITL), (keys.SITL, "faults"): _fault,
     (keys.AUTOPILOT, "control"): RerunSink._control,
     (keys.AUTOPILOT, "plan"): RerunSink._plan,
+    (keys.AUTOPILOT, "fence"): RerunSink._fence,
     (keys.AUTOPILOT, "statustext"): _statustext,
     (keys.AUTOPILOT, "events"): _event(keys.AUTOPILOT),
 }
