@@ -430,3 +430,25 @@ def test_the_fence_list_becomes_local_polygons_and_circles():
                                                                [100.0, 100.0], [0.0, 100.0]]}]
     assert shapes["circles"] == [{"inclusion": False, "x_m": 50.0, "y_m": 50.0,
                                   "radius_m": 2.5}]
+
+
+def test_a_zenoh_config_file_is_used_and_a_bad_one_turns_telemetry_off(tmp_path, caplog):
+    """--telemetry-config FILE: its settings are the session's (the command line's
+    endpoints still win); a file Zenoh refuses is reported with its name, and the
+    program runs on without telemetry."""
+    from telemetry.options import TelemetryOptions
+    from telemetry.session import build_config, open_session
+
+    good = tmp_path / "zenoh.json5"
+    good.write_text('{ mode: "peer", scouting: { multicast: { enabled: false } },\n'
+                    '  listen: { endpoints: ["tcp/127.0.0.1:0"] } }')
+    cfg = build_config(TelemetryOptions(config_file=str(good)), keys.SITL, 0)
+    assert json.loads(cfg.get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]
+    cfg = build_config(TelemetryOptions(config_file=str(good), connect=("tcp/10.0.0.1:7447",)),
+                       keys.AUTOPILOT, 0)
+    assert json.loads(cfg.get_json("connect/endpoints")) == ["tcp/10.0.0.1:7447"]
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: 42 }")
+    with caplog.at_level("WARNING", logger="roboboat.telemetry"):
+        assert open_session(TelemetryOptions(config_file=str(bad)), keys.SITL, 0) is None
+    assert str(bad) in caplog.text and "telemetry off" in caplog.text
