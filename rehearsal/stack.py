@@ -99,8 +99,14 @@ def start_stack(group: ProcessGroup, log_dir: Path, sitl_extra: list[str], *,
     """Start both on a free simulator port; logs in log_dir (sitl.out, autopilot.out and
     each program's own log folder). `instance` N is passed to both programs (system id
     1 + N); the ports given here override the ones it would choose, so boats rehearsed
-    at once never meet on a port, nor on a ground station's 5760 / 14550."""
+    at once never meet on a port, nor on a ground station's 5760 / 14550. Telemetry is
+    off unless sitl_extra/autopilot_extra give it (rehearsal.recording.program_options)."""
     sim_port = free_port("udp")
+    if not any(a.startswith("--telemetry") or a == "--no-telemetry" for a in sitl_extra):
+        # telemetry only when the caller gives its endpoint (rehearsal.recording): a
+        # stack never takes the default bus port 7447 of a live run by accident
+        sitl_extra, autopilot_extra = [*sitl_extra, "--no-telemetry"], [
+            *autopilot_extra, "--no-telemetry"]
     mode = ["--speed", repr(speed)] if realtime else ["--lockstep"]
     inst = [] if instance is None else ["--instance", str(instance)]
     sitl = group.start("roboboat-sitl", [

@@ -163,3 +163,15 @@ def mission_copy(tmp_path: Path) -> Path:
     shutil.copytree(MISSIONS / "thesis", tmp_path / "thesis")
     shutil.copytree(MISSIONS / "tracks", tmp_path / "tracks")
     return tmp_path
+
+
+@pytest.fixture(autouse=True)
+def _rehearsals_publish_on_a_free_port(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A rehearsal's default telemetry endpoint is 7447 + 10 N when free; two test workers
+    could both find it free. Tests give every rehearsal a free port instead (tests that
+    check the default port call rehearsal.recording themselves)."""
+    from rehearsal import rehearse as rehearse_module
+    from rehearsal.processes import free_port
+
+    monkeypatch.setattr(rehearse_module, "endpoint_for_run",
+                        lambda _instance: f"tcp/127.0.0.1:{free_port('tcp')}")

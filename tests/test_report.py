@@ -77,7 +77,8 @@ EVENTS = [
     {"t_s": 5.0, "kind": "statustext", "detail": "Wind rising"},
     {"t_s": 12.25, "kind": "failsafe", "type": "GCS", "active": True, "action": "RTL"},
     {"t_s": 12.3, "kind": "statustext", "detail": "Failsafe GCS: RTL"},
-    {"t_s": 15.0, "kind": "failsafe", "type": "GCS", "active": False, "action": "RTL"},
+    {"t_s": 15.0, "kind": "failsafe", "type": "GCS", "active": False, "action": "none",
+     "mode": 11},
     {"t_s": 2.0, "kind": "thruster_failed", "thruster": 2, "pwm_us": 1650.0,
      "current_a": 0.0},
     {"t_s": 9.0, "kind": "battery_sag", "volts": 11.2, "detail": "cell 3 low"},
@@ -167,11 +168,13 @@ def test_incidents_and_failsafes_are_listed_with_the_vehicles_response():
     text = incidents_lines(events)
     rows = [r for r in text.splitlines() if r.startswith("| ") and not r.startswith("| t ")]
     assert rows == [
-        "| 5.0 s | incident: SIM_WIND_SPD = 8 squall for 30 s | t = 5.0 s: Wind rising; "
+        "| 5.0 s | incident: SIM_WIND_SPD = 8 (squall for 30 s) | t = 5.0 s: Wind rising; "
         "t = 12.2 s: GCS failsafe, RTL; t = 12.3 s: Failsafe GCS: RTL |",
         "| 12.2 s | GCS failsafe | RTL |",
-        "| 15.0 s | GCS failsafe cleared | stays in its mode (RTL) |",
+        "| 15.0 s | GCS failsafe cleared | stays in RTL |",
     ]
+    no_mode = [{"t_s": 1.0, "kind": "failsafe", "type": "fence", "active": False}]
+    assert "| 1.0 s | fence failsafe cleared | stays in its mode |" in incidents_lines(no_mode)
     assert "None." in incidents_lines([])
     fault = [{"t_s": 0.0, "kind": "fault", "detail": "thruster 1 dead", "thruster": 1},
              {"t_s": 0.5, "kind": "thruster_failed", "thruster": 1}]
