@@ -240,7 +240,9 @@ def write_estimate_figure(log: RunLog, t: np.ndarray, title: str, save) -> None:
     ax1.set_ylabel("position error [cm]")
     ax1.grid(True, alpha=0.3)
     ax1.legend()
-    ax1.set_title(f"{title}: navigation (mean estimate error {np.nanmean(e_pos) * 100:.1f} cm)")
+    finite = e_pos[np.isfinite(e_pos)]
+    mean = f"{finite.mean() * 100:.1f} cm" if finite.size else "none logged"
+    ax1.set_title(f"{title}: navigation (mean estimate error {mean})")
     ax2.plot(t, np.degrees(e_psi), "C3", lw=1.0)
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("heading estimate error [deg]")

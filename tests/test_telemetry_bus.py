@@ -404,13 +404,14 @@ def test_a_slow_subscriber_never_blocks_the_publisher(tmp_path):
 
 
 def test_the_docs_table_is_the_key_space():
-    """docs/telemetry.md lists every key as links/telemetry.py defines it."""
+    """docs/telemetry.md and README.md list every key as links/telemetry.py defines it."""
     sys.path.insert(0, str(REPO / "scripts"))
     try:
         from telemetry_table import table
     finally:
         sys.path.pop(0)
     assert table() in (REPO / "docs" / "telemetry.md").read_text()
+    assert table() in (REPO / "README.md").read_text()
 
 
 def test_the_fence_list_becomes_local_polygons_and_circles():
