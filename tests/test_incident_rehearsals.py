@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.core.params import load_param_table
 from rehearsal.offline import run_offline
 from rehearsal.rehearse import rehearse
 from rehearsal.scenario import load_scenario
@@ -30,16 +29,6 @@ pytestmark = pytest.mark.process  # starts processes (tests/conftest.py)
 REPO = Path(__file__).resolve().parents[1]
 INCIDENTS = REPO / "missions" / "incidents"
 SIM5 = REPO / "missions" / "thesis" / "sim5.toml"
-_TABLE = {s.name: s for s in load_param_table()}
-_PARAMS = set(_TABLE)
-
-
-def needs(*names: str):
-    missing = [n for n in names if n not in _PARAMS]
-    return pytest.mark.skipif(bool(missing), reason=f"needs the failsafes ({', '.join(missing)} "
-                              "not in autopilot/data/params.toml); check after the merge")
-
-
 def fly(name: str, tmp_path: Path, duration_s: float | None):
     out = tmp_path / name
     res = rehearse(INCIDENTS / f"{name}.toml", out, duration_s=duration_s, figures=False)
@@ -100,7 +89,6 @@ def test_thruster1_lost_on_the_ellipse_is_detected_and_the_track_kept(tmp_path):
 
 
 # --- the failsafe rehearsals ------------------------------------------------------------
-@needs("FS_TIMEOUT", "FS_ACTION")
 def test_gcs_lost_takes_the_failsafe_action_and_keeps_it(tmp_path):
     """The whole ellipse: the silence and the GCS failsafe run on the wall clock, so in
     lockstep they span tens of seconds of the boat's time (docs/failsafes.md#gcs)."""
@@ -117,7 +105,6 @@ def test_gcs_lost_takes_the_failsafe_action_and_keeps_it(tmp_path):
         assert "stays in HOLD" in report
 
 
-@needs("BATT_LOW_VOLT", "BATT_LOW_TIMER", "BATT_FS_LOW_ACT")
 def test_battery_sag_returns_the_boat(tmp_path):
     res, _events, truth, _report = fly("battery_sag", tmp_path, 120.0)
     rec = started(res)
@@ -129,7 +116,6 @@ def test_battery_sag_returns_the_boat(tmp_path):
     assert any("RTL" in text for _ts, text in said)
 
 
-@needs("FENCE_ENABLE", "FENCE_ACTION", "FENCE_MARGIN")
 def test_fence_breach_returns_before_the_margin_to_the_rally_point(tmp_path):
     _res, _events, truth, _report = fly("fence_breach", tmp_path, 200.0)
     assert truth["x_m"].min() >= -80.0 - 2.0  # never FENCE_MARGIN past the fence
