@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from autopilot.core.params import load_param_table
 from rehearsal.offline import run_offline
 from rehearsal.rehearse import rehearse
 from rehearsal.scenario import load_scenario
@@ -29,6 +30,7 @@ pytestmark = pytest.mark.process  # starts processes (tests/conftest.py)
 REPO = Path(__file__).resolve().parents[1]
 INCIDENTS = REPO / "missions" / "incidents"
 SIM5 = REPO / "missions" / "thesis" / "sim5.toml"
+_TABLE = {s.name: s for s in load_param_table()}
 def fly(name: str, tmp_path: Path, duration_s: float | None):
     out = tmp_path / name
     res = rehearse(INCIDENTS / f"{name}.toml", out, duration_s=duration_s, figures=False)
