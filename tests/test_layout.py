@@ -67,8 +67,9 @@ def test_importing_the_vehicle_and_its_layers_does_not_load_pymavlink():
     import subprocess
     import sys
 
-    mods = [f"autopilot.{layer}.{f.stem}" for layer in PURE_AUTOPILOT
-            for f in sorted((REPO / "autopilot" / layer).glob("*.py")) if f.stem != "__init__"]
+    mods = [".".join(f.relative_to(REPO).with_suffix("").parts) for layer in PURE_AUTOPILOT
+            for f in sorted((REPO / "autopilot" / layer).rglob("*.py"))
+            if f.stem != "__init__"]
     code = ("import sys\n" + "".join(f"import {m}\n" for m in mods)
             + "print(sorted(m for m in sys.modules if m.split('.')[0] in "
               "('pymavlink', 'sitl', 'rehearsal', 'gcs_scripts')))")
@@ -77,20 +78,65 @@ def test_importing_the_vehicle_and_its_layers_does_not_load_pymavlink():
     assert out.stdout.strip() == "[]"
 
 
+def _autopilot_targets(path: Path) -> set[str]:
+    """The autopilot sub-packages (or top modules) a file imports, relative imports and
+    `from autopilot import x` included."""
+    parts = path.relative_to(REPO).with_suffix("").parts  # ("autopilot", layer, ...)
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:  # relative: resolve against the file's package
+                base = list(parts[:-1])[: len(parts) - node.level]
+                module = ".".join([*base, *([node.module] if node.module else [])])
+            else:
+                module = node.module or ""
+            names = [module] if module != "autopilot" else [
+                f"autopilot.{a.name}" for a in node.names]
+        else:
+            continue
+        out |= {n.split(".")[1] for n in names
+                if n.startswith("autopilot.") and len(n.split(".")) > 1}
+    return out
+
+
+#: core <- control, planning, navigation <- vehicle <- mavlink <- sim_client <- the
+#: SIM_* relay and the telemetry edge <- the process loop <- the CLI.
+LAYER_RANK = {"core": 0, "control": 1, "planning": 2, "navigation": 2, "vehicle": 3,
+              "mavlink": 4, "sim_client": 5, "sim_params": 6, "telemetry_out": 6,
+              "runner": 7, "cli": 8}
+
+
 def test_the_layers_import_one_way():
-    """core <- control, planning, navigation <- vehicle <- mavlink <- the CLI."""
-    rank = {"core": 0, "control": 1, "planning": 2, "navigation": 2, "vehicle": 3,
-            "mavlink": 4}
+    """Every import inside the autopilot goes down the ranks (or stays level); a module
+    the ranks do not know is itself an error, so a new one must be placed."""
     bad = []
-    for layer, r in rank.items():
-        for f in sorted((REPO / "autopilot" / layer).rglob("*.py")):
-            for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
-                if isinstance(node, ast.ImportFrom) and node.module and \
-                        node.module.startswith("autopilot."):
-                    target = node.module.split(".")[1]
-                    if target in rank and rank[target] > r:
-                        bad.append(f"{f.relative_to(REPO)} imports {node.module}")
+    for f in sorted((REPO / "autopilot").rglob("*.py")):
+        rel = f.relative_to(REPO / "autopilot").with_suffix("").parts
+        if rel == ("__init__",):
+            continue
+        own = rel[0]
+        if own not in LAYER_RANK:
+            bad.append(f"{f.relative_to(REPO)}: not in LAYER_RANK")
+            continue
+        for target in _autopilot_targets(f) - {own}:
+            if target not in LAYER_RANK:
+                bad.append(f"{f.relative_to(REPO)} imports autopilot.{target}: unknown")
+            elif LAYER_RANK[target] > LAYER_RANK[own]:
+                bad.append(f"{f.relative_to(REPO)} imports autopilot.{target} (up)")
     assert bad == []
+
+
+def test_the_one_way_check_sees_every_form_of_import(tmp_path, monkeypatch):
+    """The checker itself: plain, relative and `from autopilot import` forms count."""
+    pkg = tmp_path / "autopilot" / "core"
+    pkg.mkdir(parents=True)
+    probe = pkg / "probe.py"
+    probe.write_text("import autopilot.vehicle.modes\nfrom .. import mavlink\n"
+                     "from autopilot import cli\nfrom ..control import pid\n")
+    monkeypatch.setattr(sys.modules[__name__], "REPO", tmp_path)
+    assert _autopilot_targets(probe) == {"vehicle", "mavlink", "cli", "control"}
 
 
 def test_the_offline_runner_builds_no_controller_of_its_own():
@@ -108,6 +154,15 @@ def test_the_contracts_import_no_bus():
     files = sorted((REPO / "links").rglob("*.py"))
     bad = {str(f.relative_to(REPO)): sorted(_imported_packages(f) & {"zenoh", "rerun"})
            for f in files}
+    assert {k: v for k, v in bad.items() if v} == {}
+
+
+def test_the_contracts_import_only_the_standard_library_and_the_data_reader():
+    """links/ is imported by both ends: it may not pull either side in."""
+    files = sorted((REPO / "links").rglob("*.py"))
+    assert files
+    allowed = set(sys.stdlib_module_names) | {"links", "datafile", "__future__"}
+    bad = {str(f.relative_to(REPO)): sorted(_imported_packages(f) - allowed) for f in files}
     assert {k: v for k, v in bad.items() if v} == {}
 
 
