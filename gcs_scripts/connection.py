@@ -22,6 +22,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from links.gcs import FORCE_ARM_MAGIC
+
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavftp, mavutil
 
@@ -191,7 +193,7 @@ class Link:
     def arm(self, arm: bool = True, force: bool = False, timeout_s: float = 3.0) -> None:
         """Arm (or disarm) and wait for the heartbeat to show it."""
         self.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if arm else 0.0,
-                                                         21196.0 if force else 0.0))
+                                                         float(FORCE_ARM_MAGIC) if force else 0.0))
         flag = M.MAV_MODE_FLAG_SAFETY_ARMED
         if self.wait_heartbeat_where(lambda m: bool(m.base_mode & flag) == arm,
                                      timeout_s) is None:

@@ -20,6 +20,8 @@ NEUTRAL_PWM_US = 1500.0
 PWM_HALF_RANGE_US = 400.0
 PWM_MIN_US = NEUTRAL_PWM_US - PWM_HALF_RANGE_US
 PWM_MAX_US = NEUTRAL_PWM_US + PWM_HALF_RANGE_US
+#: Standard gravity [m/s²]: the g of the wire's milli-g (RAW_IMU) and of datasheets' µg, mg.
+STANDARD_GRAVITY_MPS2 = 9.80665
 #: Number of thrusters; controls[0..3] are thrusters 1..4 (thesis order).
 N_THRUSTERS = 4
 #: Where thruster 1..4 sits on the hull (docs/model.md#thrusters): what reports and

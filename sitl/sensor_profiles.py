@@ -16,10 +16,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from datafile import DataFileError, Table
+from links.sim import STANDARD_GRAVITY_MPS2
 from sitl.sensors import SensorNoise
 
 DATA_FILE = Path(__file__).with_name("data") / "sensors.toml"
-STANDARD_GRAVITY_MPS2 = 9.80665  # the "g" of datasheets' ug and mg (CGPM 1901)
 
 _PROFILE_KEYS = ("description", "gps_pos_m", "gps_tau_s", "gps_vel_mps", "gps_alt_m",
                  "gps_latency_s", "gps_rate_hz", "gps_yaw_deg", "imu", "compass")

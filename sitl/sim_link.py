@@ -46,6 +46,7 @@ from links.sim import (
     NEUTRAL_PWM_US,
     SITL_COMPID,
     SITL_SYSID,
+    STANDARD_GRAVITY_MPS2,
     control_to_pwm,
     pwm_to_control,
 )
@@ -282,7 +283,7 @@ class SimLink:
                 12 if fixed else 0, 0, yaw))
         if f.state and f.geodetic is not None:
             lat, lon, alt = f.geodetic
-            ax, ay, az = (tr.specific_force_frd_mps2 * (1000.0 / 9.80665)).tolist()
+            ax, ay, az = (tr.specific_force_frd_mps2 * (1000.0 / STANDARD_GRAVITY_MPS2)).tolist()
             msgs.append(mav.hil_state_quaternion_encode(
                 t, list(tr.q_ned_frd), p, q, r, round(lat * 1e7), round(lon * 1e7),
                 round(alt * 1000.0), _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),

@@ -20,8 +20,8 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from autopilot.core.messages import ThrusterForces, Wrench
+from links.sim import N_THRUSTERS
 
-N_THRUSTERS = 4
 # Unit vectors of a positive thruster force in body FLU (thesis figure 18).
 _THRUST_DIRECTIONS = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]]) / math.sqrt(2.0)
 # Signs of the thruster positions (x, y) in units of (Lxt, Lyt): 1 FS, 2 FP, 3 RS, 4 RP.

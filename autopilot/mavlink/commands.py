@@ -14,6 +14,8 @@ import math
 import os
 from typing import TYPE_CHECKING
 
+from links.gcs import FORCE_ARM_MAGIC
+
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -25,7 +27,6 @@ if TYPE_CHECKING:
 
 M = mavlink
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that skips the pre-arm checks (ArduPilot's).
-FORCE_ARM_MAGIC = 21196
 #: PREFLIGHT_REBOOT_SHUTDOWN param1: reboot the autopilot (3: into its bootloader,
 #: which for this software is the same restart).
 REBOOT_AUTOPILOT = (1.0, 3.0)

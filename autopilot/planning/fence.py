@@ -14,6 +14,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from links.gcs import Cmd
+
 Point = tuple[float, float]
 
 
@@ -70,12 +72,12 @@ def home_circle_depth_m(p: Point, home: Point, radius_m: float) -> float:
     return math.hypot(p[0] - home[0], p[1] - home[1]) - radius_m
 
 
-#: MAV_CMD numbers of the fence items (common.xml), so no MAVLink import is needed.
-CMD_RETURN_POINT = 5000
-CMD_POLYGON_INCLUSION = 5001
-CMD_POLYGON_EXCLUSION = 5002
-CMD_CIRCLE_INCLUSION = 5003
-CMD_CIRCLE_EXCLUSION = 5004
+#: The fence items' MAV_CMD numbers (links.gcs, pinned to pymavlink's).
+CMD_RETURN_POINT = Cmd.NAV_FENCE_RETURN_POINT
+CMD_POLYGON_INCLUSION = Cmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION
+CMD_POLYGON_EXCLUSION = Cmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+CMD_CIRCLE_INCLUSION = Cmd.NAV_FENCE_CIRCLE_INCLUSION
+CMD_CIRCLE_EXCLUSION = Cmd.NAV_FENCE_CIRCLE_EXCLUSION
 
 
 def areas_from_items(items: Sequence, to_local: Callable[[float, float], Point]) -> FenceAreas:
