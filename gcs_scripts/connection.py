@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from autopilot.mavlink.mission_store import command_name
 from links.gcs import FORCE_ARM_MAGIC
 
 os.environ["MAVLINK20"] = "1"
@@ -51,11 +52,6 @@ class StatusText:
 def result_name(result: int) -> str:
     entry = M.enums["MAV_RESULT"].get(result)
     return entry.name.removeprefix("MAV_RESULT_") if entry else str(result)
-
-
-def command_name(command: int) -> str:
-    entry = M.enums["MAV_CMD"].get(command)
-    return entry.name.removeprefix("MAV_CMD_") if entry else str(command)
 
 
 def _ftp_settings(idle_s: float) -> mavftp.MAVFTPSettings:

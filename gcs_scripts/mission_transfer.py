@@ -10,16 +10,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from autopilot.mavlink.mission_store import MISSION, MissionItem
+from autopilot.mavlink.mission_store import MISSION, MissionItem, mission_result_name
 from gcs_scripts.connection import GcsError, Link, M
 
 REPLY_TIMEOUT_S = 1.5
 MAX_RETRIES = 5
-
-
-def mission_result_name(result: int) -> str:
-    entry = M.enums["MAV_MISSION_RESULT"].get(result)
-    return entry.name.removeprefix("MAV_MISSION_") if entry else str(result)
 
 
 def _to_us(link: Link):

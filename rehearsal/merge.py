@@ -15,8 +15,9 @@ import numpy as np
 
 from rehearsal.errors import RehearsalError
 from rehearsal.runlog import IDX, RunLog
+from sitl.options import SitlOptions
 
-CONTROL_HZ = 100  # the autopilot's control rate = the sitl's frame rate: one row per frame
+CONTROL_HZ = SitlOptions.frame_hz  # the autopilot answers every frame: one row per frame
 FRAME_US = 1_000_000 // CONTROL_HZ
 # truth.csv columns copied into the RunLog (the rest comes from control.csv)
 TRUTH_COLUMNS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "r_radps", "f1_n", "f2_n",

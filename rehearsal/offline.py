@@ -45,6 +45,7 @@ from rehearsal.scenario import Scenario, ScenarioError, autopilot_params, load_s
 from rehearsal.sensor_frames import SensorFrames
 from sitl.conditions import run_conditions
 from sitl.frames import planar_truth
+from sitl.options import SitlOptions
 from sitl.sensor_faults import GpsFault
 from sitl.sensor_profiles import SensorProfile, load_sensor_profile
 from sitl.sensors import Home
@@ -54,8 +55,9 @@ from sitl.vessel import Vessel, load_vessel
 
 log = logging.getLogger("roboboat.offline")
 
-PHYSICS_HZ = 200
-CONTROL_HZ = 100
+#: The sitl's physics and frame rates (its defaults): the two runners step alike.
+PHYSICS_HZ = SitlOptions.physics_hz
+CONTROL_HZ = SitlOptions.frame_hz
 _HOME = Home()
 DEFAULT_HOME = (_HOME.lat_deg, _HOME.lon_deg, _HOME.alt_m)
 
@@ -78,6 +80,12 @@ def envelope_config(model, voltage_v: float) -> AllocationConfig:
     return AllocationConfig(lxt_m=model.Lxt_m, lyt_m=model.Lyt_m,
                             f_max_n=min(model.thrust_max_n, float(max_thrust_n(voltage_v))),
                             f_min_n=max(model.thrust_min_n, float(min_thrust_n(voltage_v))))
+
+
+def planning_voltage(scn: Scenario, model) -> float:
+    """The supply [V] a reference is judged against: the scenario's fixed supply, else
+    the autopilot's nominal one (what the offline runner and the rehearsal both use)."""
+    return scn.supply_voltage_v if scn.supply_voltage_v is not None else model.nominal_supply_v
 
 
 def feasibility_of(scn: Scenario, model, voltage_v: float) -> Feasibility:
@@ -158,7 +166,7 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
         raise ValueError(f"hold_s {hold_s}: must be a finite number of seconds >= 0")
     seed = scn.seed if seed is None else seed
     model = load_vehicle_model()
-    voltage = scn.supply_voltage_v if scn.supply_voltage_v is not None else model.nominal_supply_v
+    voltage = planning_voltage(scn, model)
     retimed = None
     if retime_reference:
         scn, retimed = retimed_scenario(scn, model, voltage)

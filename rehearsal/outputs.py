@@ -18,7 +18,7 @@ from rehearsal.incident_report import incident_event_rows, incident_lines
 from rehearsal.merge import CONTROL_HZ, failed_thrusters, read_events, read_json
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import Mission
-from rehearsal.offline import feasibility_of
+from rehearsal.offline import feasibility_of, planning_voltage
 from rehearsal.report_folder import event_rows, write_folder
 from rehearsal.runlog import RunLog
 from rehearsal.scenario import Scenario
@@ -29,8 +29,7 @@ def feasibility_for(scn: Scenario) -> Feasibility:
     """The reference against the thrust envelope, at the voltage the offline runner uses
     (the scenario's fixed supply, else the autopilot's nominal one)."""
     model = load_vehicle_model()
-    voltage = scn.supply_voltage_v if scn.supply_voltage_v is not None else model.nominal_supply_v
-    return feasibility_of(scn, model, voltage)
+    return feasibility_of(scn, model, planning_voltage(scn, model))
 
 
 def _track_speed(mission: Mission, runlog: RunLog) -> tuple[float, float, float]:

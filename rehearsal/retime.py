@@ -16,7 +16,7 @@ from autopilot.core.vehicle_model import load_vehicle_model
 from autopilot.planning.retiming import RetimedResult, retime
 from gcs_scripts.track_files import retimed_track_text, track_text_for
 from rehearsal.mission import Mission
-from rehearsal.offline import envelope_config, retimed_scenario, run_offline
+from rehearsal.offline import envelope_config, planning_voltage, retimed_scenario, run_offline
 from rehearsal.scenario import Scenario
 from sitl.sensor_profiles import SensorProfile
 
@@ -33,9 +33,7 @@ def retimed_mission(mission: Mission) -> tuple[Mission, RetimedResult]:
     model = load_vehicle_model()
     scn = mission.scenario
     if scn is not None:
-        voltage = (scn.supply_voltage_v if scn.supply_voltage_v is not None
-                   else model.nominal_supply_v)
-        new_scn, res = retimed_scenario(scn, model, voltage)
+        new_scn, res = retimed_scenario(scn, model, planning_voltage(scn, model))
     else:  # a bare track: no current, all four thrusters, the nominal supply
         new_scn = None
         res = retime(mission.trajectory, model,

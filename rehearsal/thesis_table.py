@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 
 from autopilot.core.vehicle_model import load_vehicle_model
-from rehearsal.offline import feasibility_of, run_offline, write_outputs
+from rehearsal.offline import feasibility_of, planning_voltage, run_offline, write_outputs
 from rehearsal.scenario import load_scenario
 
 SIMS = tuple(range(1, 10))
@@ -42,8 +42,7 @@ def _one(job: tuple[str, str, str, bool]) -> dict:
 def _infeasible(path: Path) -> bool:
     scn = load_scenario(path)
     model = load_vehicle_model()
-    voltage = scn.supply_voltage_v if scn.supply_voltage_v is not None else model.nominal_supply_v
-    return feasibility_of(scn, model, voltage).peak_fraction > 1.0
+    return feasibility_of(scn, model, planning_voltage(scn, model)).peak_fraction > 1.0
 
 
 def format_table(rows: list[dict]) -> str:

@@ -48,7 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--profile", default=d.profile, choices=("thesis", "realistic"),
       help=f"vessel profile (default {d.profile}; roboboat-rehearse passes thesis)")
     a("--vessel", default=None, help="vessel TOML (default: the packaged RoboBoat)")
-    a("--home", default="46.45,6.6,372", help="LAT,LON,ALT of the local ENU origin")
+    a("--home", default=None, metavar="LAT,LON,ALT",
+      help=f"the local ENU origin [deg, deg, m] (default {d.home.lat_deg:g},"
+           f"{d.home.lon_deg:g},{d.home.alt_m:g})")
     a("--current", default=None, help="SPEED,DIR water current [m/s, deg CCW from east]")
     a("--wind", default=None, help="SPEED,DIR wind [m/s, deg CCW from east]")
     a("--disturbance", default=None, help="N[,HOLD_S] random force bound and knot spacing")

@@ -134,7 +134,7 @@ def options_from_args(ns: argparse.Namespace) -> SitlOptions:
     if ns.duration is not None and not (math.isfinite(ns.duration) and ns.duration > 0):
         raise OptionError(f"--duration {ns.duration}: must be > 0 s")
     try:
-        home = Home(*_floats("--home", ns.home, 3, 3))
+        home = Home() if ns.home is None else Home(*_floats("--home", ns.home, 3, 3))
     except SensorConfigError as exc:
         raise OptionError(f"--home {ns.home!r}: {exc}") from None
     flows = {}

@@ -41,6 +41,7 @@ from autopilot.mavlink.mission_store import (
     MissionItem,
     MissionItemError,
     MissionStore,
+    mission_result_name,
     validate_item,
 )
 from autopilot.mavlink.statustext import statustext_msgs
@@ -50,9 +51,6 @@ UINT16_MAX = 65535
 Address = tuple[int, int]  # (sysid, compid)
 
 
-def _result_name(result: int) -> str:
-    entry = M.enums["MAV_MISSION_RESULT"].get(result)
-    return entry.name.removeprefix("MAV_MISSION_") if entry else str(result)
 
 
 
@@ -199,7 +197,7 @@ class MissionProtocol:
         return M.MAVLink_mission_ack_message(dest[0], dest[1], result, mission_type)
 
     def _refusal(self, dest: Address, result: int, mission_type: int, why: str) -> list[Any]:
-        text = f"Mission {_result_name(result)}: {why}"
+        text = f"Mission {mission_result_name(result)}: {why}"
         return [self._ack(dest, result, mission_type),
                 *statustext_msgs(M.MAV_SEVERITY_WARNING, text)]
 

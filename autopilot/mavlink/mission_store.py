@@ -314,8 +314,15 @@ def _finite(v: float) -> bool:
 
 
 def command_name(command: int) -> str:
+    """MAV_CMD number -> its name without the prefix (the number if unknown)."""
     entry = M.enums["MAV_CMD"].get(command)
     return entry.name.removeprefix("MAV_CMD_") if entry else str(command)
+
+
+def mission_result_name(result: int) -> str:
+    """MAV_MISSION_RESULT number -> its name without the prefix (the number if unknown)."""
+    entry = M.enums["MAV_MISSION_RESULT"].get(result)
+    return entry.name.removeprefix("MAV_MISSION_") if entry else str(result)
 
 
 # Parameters that may be NaN ("unset") per command (ArduPilot's sanity_check_params);

@@ -62,11 +62,10 @@ from autopilot.planning.mission_executor import (
     Plan,
     PlanError,
 )
-from autopilot.planning.paths import STILL_S, CirclePath, StationPath, chain
+from autopilot.planning.paths import SAME_POINT_M, STILL_S, CirclePath, StationPath, chain
 from autopilot.planning.waypoints import Waypoint, WaypointError, waypoint_trajectory
 from links.gcs import Cmd
 
-_SAME_POINT_M = 1e-3  # consecutive waypoints closer than this are the same point
 #: The highest MAV_CMD number of the navigation range (MAV_CMD_NAV_LAST), and the
 #: navigation commands numbered above it (ArduPilot's AP_Mission::is_nav_cmd).
 NAV_LAST = 95
@@ -156,7 +155,7 @@ class _Builder:
                   speed_mps: float | None = None) -> None:
         leg_state = self.state
         last = self.wps[-1]
-        if math.hypot(x - last[0], y - last[1]) >= _SAME_POINT_M:
+        if math.hypot(x - last[0], y - last[1]) >= SAME_POINT_M:
             self.wps.append([x, y, None, 0.0, False])
             self.speeds.append(speed_mps or self.state.speed_mps)
         wp = self.wps[-1]
@@ -402,12 +401,12 @@ class MissionRunner:
         radius = max(abs(item.param3), CIRCLE_RADIUS_MIN_M)
         direction = 1.0 if item.param3 < 0.0 else -1.0  # ENU: +1 counter-clockwise
         dx, dy = start_m[0] - cx, start_m[1] - cy
-        phi0 = math.atan2(dy, dx) if math.hypot(dx, dy) > _SAME_POINT_M else start_psi_rad
+        phi0 = math.atan2(dy, dx) if math.hypot(dx, dy) > SAME_POINT_M else start_psi_rad
         circle = CirclePath(cx, cy, radius, phi0, direction, max(int(item.param1), 0),
                             state.speed_mps, s.accel_mps2)
         entry = circle.point(phi0)
         parts = []
-        if math.hypot(entry[0] - start_m[0], entry[1] - start_m[1]) >= _SAME_POINT_M:
+        if math.hypot(entry[0] - start_m[0], entry[1] - start_m[1]) >= SAME_POINT_M:
             parts.append(waypoint_trajectory(
                 [start_m, entry], state.speed_mps, acceptance_radius_m=s.default_radius_m,
                 accel_max_mps2=s.accel_mps2, t_lat_s=s.t_lat_s,

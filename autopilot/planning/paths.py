@@ -20,6 +20,8 @@ from autopilot.core.trajectory import Path, PathSample
 
 #: The duration given to a path that does not move (the reference holds it after).
 STILL_S = 1e-3
+#: Points closer than this [m] are the same point (no leg between them).
+SAME_POINT_M = 1e-3
 #: Speeds below this [m/s] count as at rest (no direction, nothing to brake).
 REST_MPS = 1e-6
 

@@ -23,11 +23,9 @@ from autopilot.core.trajectory import (
     RoiHeading,
     Trajectory,
 )
-from autopilot.planning.paths import STILL_S, BrakePath, StationPath
+from autopilot.planning.paths import SAME_POINT_M, STILL_S, BrakePath, StationPath
 from autopilot.planning.waypoints import Waypoint, YawSchedule, waypoint_trajectory
 
-#: Points closer than this [m] are the same point (no leg between them).
-SAME_POINT_M = 1e-3
 #: The peak rate of a quintic smoothstep turn is this many times its mean rate.
 QUINTIC_PEAK = 1.875
 
