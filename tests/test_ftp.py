@@ -8,6 +8,7 @@ import logging
 import os
 import random
 import struct
+import time
 from pathlib import Path
 
 import pytest
@@ -82,7 +83,13 @@ def test_put_then_get_returns_the_same_bytes(vehicle, tmp_path, size_b):
     root, conn = vehicle
     data = random.Random(size_b).randbytes(size_b)
     assert put(conn, data, f"/blob_{size_b}.bin").error_code == mavftp.FtpError.Success
-    assert (root / f"blob_{size_b}.bin").read_bytes() == data
+    # committed at TerminateSession, which the client sends after the last ACK without
+    # waiting for an answer (autopilot/mavlink/ftp_server.py): the file appears shortly
+    written = root / f"blob_{size_b}.bin"
+    deadline = time.monotonic() + 2.0
+    while not written.exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert written.read_bytes() == data
     local = tmp_path / "back.bin"
     assert get(conn, f"/blob_{size_b}.bin", local).error_code == mavftp.FtpError.Success
     assert local.read_bytes() == data, f"{size_b} B file not byte-exact after get"
