@@ -138,6 +138,11 @@ def test_during_a_mission_qgc_sees_speed_a_falling_battery_and_all_four_escs(qgc
     link = qgc.link
     capacity_mah = 200  # a small pack (the autopilot's belief) so one mission shows it
     assert set_param(link, "BATT_CAPACITY", capacity_mah) == capacity_mah
+    # streams run on the wall clock and lockstep at 10-20x (a 30 s mission in 2-3 s of
+    # wall): BATTERY_STATUS and ATTITUDE (the mission's clock) every 20 ms, so their
+    # samples cover the mission's sim time densely
+    for msg_id in (M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_ATTITUDE):
+        link.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 20_000))
     items = local_mission(U_ENU_M, home=SITL_HOME, speed_mps=1.0)
     upload_items(link, items)
     assert link.wait_ready_to_arm(20.0)
