@@ -7,10 +7,9 @@ simulator's value. The table is links/sim_params.py's, shared with the sitl.
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Callable
 
-from autopilot.core.params import ParamRangeError, ParamSpec, ParamStore, ParamValue
+from autopilot.core.params import ParamRangeError, ParamSpec, ParamStore, ParamValue, float32
 from autopilot.sim_client import SimClient
 from links.gcs import Severity
 from links.sim_params import SIM_PARAMS, SimParam
@@ -29,10 +28,6 @@ def _spec(p: SimParam) -> ParamSpec:
     cast = int if p.type == "int" else float
     return ParamSpec(p.name, p.type, cast(p.default), cast(p.min), cast(p.max), p.unit,
                      p.description, p.source, refused_between=p.refused_between)
-
-
-def _f32(x: float) -> float:
-    return struct.unpack("<f", struct.pack("<f", float(x)))[0]
 
 
 class SimParamRelay:
@@ -78,6 +73,6 @@ class SimParamRelay:
                                        f"{self.store.spec(name).range_text()}")
         finally:
             self._writing_back = False
-        if asked is not None and _f32(asked) != _f32(value):
+        if asked is not None and float32(asked) != float32(value):
             self.say(Severity.WARNING, f"{name} {float(asked):g} refused by the sim, "
                                        f"kept {value:g}")

@@ -14,10 +14,11 @@ import numpy as np
 
 from autopilot.control.los import LosGuidance, heading_error
 from autopilot.core.trajectory import look_ahead_sample
+from autopilot.planning.fence import FenceError, areas_from_items
 from autopilot.vehicle import events as ev
 from autopilot.vehicle.modes import ModeReason
 from links import telemetry as keys
-from links.gcs import Mode
+from links.gcs import MissionType, Mode
 
 if TYPE_CHECKING:
     from autopilot.vehicle.vehicle import Vehicle
@@ -26,33 +27,17 @@ if TYPE_CHECKING:
 
 #: Points the reference track is sampled at when a new one starts (the `plan` topic).
 PLAN_POINTS = 400
-#: MAV_CMD numbers of the fence items (common.xml; docs/ardurover.md).
-FENCE_VERTEX_INCLUSION, FENCE_VERTEX_EXCLUSION = 5001, 5002
-FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = 5003, 5004
-#: mission_type of the fence list (MAV_MISSION_TYPE_FENCE).
-FENCE_TYPE = 1
-
-
 def fence_shapes(items, local_m: Callable[[float, float], tuple[float, float]]) -> dict:
-    """The fence list as local ENU shapes: polygons (consecutive vertex items, param1 =
-    vertex count) and circles (param1 = radius [m]), each inclusion or exclusion."""
-    polygons, circles = [], []
-    i = 0
-    while i < len(items):
-        it = items[i]
-        if it.command in (FENCE_VERTEX_INCLUSION, FENCE_VERTEX_EXCLUSION):
-            n = max(1, int(it.param1))
-            pts = [list(local_m(v.x * 1e-7, v.y * 1e-7)) for v in items[i:i + n]]
-            polygons.append({"inclusion": it.command == FENCE_VERTEX_INCLUSION,
-                             "xy_m": pts})
-            i += n
-            continue
-        if it.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):
-            x, y = local_m(it.x * 1e-7, it.y * 1e-7)
-            circles.append({"inclusion": it.command == FENCE_CIRCLE_INCLUSION,
-                            "x_m": x, "y_m": y, "radius_m": float(it.param1)})
-        i += 1
-    return {"polygons": polygons, "circles": circles}
+    """The fence list as local ENU shapes (autopilot.planning.fence reads it, as the
+    fence check does): polygons and circles, each inclusion or exclusion."""
+    try:
+        areas = areas_from_items(items, local_m)
+    except FenceError:  # refused at upload (mission_store); never stop the loop for it
+        return {"polygons": [], "circles": []}
+    return {"polygons": [{"inclusion": p.inclusion, "xy_m": [list(v) for v in p.vertices]}
+                         for p in areas.polygons],
+            "circles": [{"inclusion": c.inclusion, "x_m": c.centre[0], "y_m": c.centre[1],
+                         "radius_m": c.radius_m} for c in areas.circles]}
 
 
 def _mode_name(mode: int) -> str:
@@ -75,7 +60,7 @@ class AutopilotTelemetry:
             vehicle.mission.add_change_listener(self._on_list_changed)
 
     def _on_list_changed(self, mission_type: int) -> None:
-        if mission_type == FENCE_TYPE:
+        if mission_type == MissionType.FENCE:
             self._fence_changed = True
 
     def frame(self, time_usec: int) -> None:
@@ -88,7 +73,7 @@ class AutopilotTelemetry:
                                  "vx_mps": vx, "vy_mps": vy, "r_radps": r})
         if self._fence_changed and v.origin is not None and hasattr(v.mission, "items"):
             self._fence_changed = False
-            pub.put("fence", {"t_s": t_s, **fence_shapes(v.mission.items(FENCE_TYPE),
+            pub.put("fence", {"t_s": t_s, **fence_shapes(v.mission.items(MissionType.FENCE),
                                                          v.local_m)})
         out = v.last_output
         fol = v.follower

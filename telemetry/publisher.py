@@ -54,7 +54,6 @@ class Publisher:
         self._period_us: dict[str, int] = {}
         self._next_us: dict[str, int] = {}
         self._queryables: list[zenoh.Queryable] = []
-        self.sent = 0
         for t in keys.topics_of(program):
             if t.rate_hz is None:
                 continue
@@ -76,7 +75,6 @@ class Publisher:
     def put(self, topic: str, sample: dict) -> None:
         try:
             self._pub[topic].put(encode(sample))
-            self.sent += 1
         except zenoh.ZError:
             pass  # a closing session: telemetry never stops the loop
 

@@ -87,7 +87,7 @@ class ParamSpec:
             not self.values or any(value == v for v, _ in self.values))
 
 
-def _float32(value: float) -> float:
+def float32(value: float) -> float:
     """Round to the nearest IEEE single, the precision PARAM_VALUE carries."""
     return struct.unpack("<f", struct.pack("<f", value))[0]
 
@@ -279,9 +279,9 @@ class ParamStore:
             stored: ParamValue = int(value)
         else:
             stored = float(value)
-            if _float32(stored) == _float32(spec.min):
+            if float32(stored) == float32(spec.min):
                 stored = spec.min
-            elif _float32(stored) == _float32(spec.max):
+            elif float32(stored) == float32(spec.max):
                 stored = spec.max
         if not spec.allows(stored):
             raise ParamRangeError(f"{name}: {value:g} outside range {spec.range_text()}")

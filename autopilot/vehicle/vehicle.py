@@ -89,13 +89,16 @@ class MissionSource(Protocol):
     def set_home(self, lat_e7: int, lon_e7: int, alt_m: float) -> None: ...
 
 
+_NO_ITEMS: tuple = ()
+
+
 class _NoMission:
     """A vehicle with no mission store (the offline runner flies tracks only)."""
 
     current_seq = 1
 
-    def items(self, _mission_type: int) -> list:
-        return []
+    def items(self, _mission_type: int) -> tuple:
+        return _NO_ITEMS
 
     def set_current(self, seq: int) -> None:
         self.current_seq = seq
@@ -185,7 +188,7 @@ class Vehicle(AutoPlans, OperatorCommands, FailsafeChecks):
 
     @sim_alive.setter
     def sim_alive(self, alive: bool) -> None:
-        if alive != self._sim_alive or (alive and not self._sim_seen):
+        if alive != self._sim_alive:
             self.sim_link_changed(alive)
         self._sim_alive = alive
 

@@ -67,8 +67,8 @@ class FailsafeChecks:
         not describe areas, or there is no origin yet)."""
         if self.origin is None:
             return None
-        items = tuple(self.mission.items(MissionType.FENCE))
-        if items != self._fence_items or self.origin != self._fence_origin:
+        items = self.mission.items(MissionType.FENCE)  # replaced whole on each commit
+        if items is not self._fence_items or self.origin != self._fence_origin:
             self._fence_items, self._fence_origin = items, self.origin
             try:
                 self._fence_areas = areas_from_items(items, self.local_m)
@@ -206,7 +206,7 @@ class FailsafeChecks:
                                                "lost: cannot track, holding")
             self._failsafe_event("thrusters", True, self._take_action(Action.HOLD))
             self._state_changed()
-        elif len(failed) == 1 and new:
+        elif len(failed) == 1:
             self._failsafe_event("thrusters", True, "continue")
 
     def sim_link_changed(self, alive: bool) -> None:
