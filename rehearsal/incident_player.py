@@ -24,9 +24,8 @@ log = logging.getLogger("roboboat.rehearse")
 @dataclass
 class _Running:
     incident: Incident
-    start_t_s: float
     restore: dict[str, float]  # SIM_* values to put back
-    end_t_s: float | None
+    end_t_s: float
 
 
 class IncidentPlayer:
@@ -72,7 +71,7 @@ class IncidentPlayer:
             for values in self._deferred:
                 self._send(values)
             self._deferred.clear()
-        for run in [r for r in self.running if r.end_t_s is not None and t_s >= r.end_t_s]:
+        for run in [r for r in self.running if t_s >= r.end_t_s]:
             self.running.remove(run)
             self._set(run.restore)
             self._record(t_s, "restored", f"{run.incident.what} over: " + ", ".join(
@@ -102,7 +101,7 @@ class IncidentPlayer:
         end = (inc.until_t_s if inc.until_t_s is not None
                else t_s + inc.duration_s if inc.duration_s is not None else None)
         if values and end is not None:
-            self.running.append(_Running(inc, t_s, restore, end))
+            self.running.append(_Running(inc, restore, end))
         detail = f"at {inc.trigger_text()}: {inc.what}"
         if end is not None:
             detail += f", until t = {end:g} s"

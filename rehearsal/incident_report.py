@@ -28,19 +28,19 @@ def with_applied_times(records: list[dict[str, Any]], sitl_events: list[dict[str
 
 
 #: How long after an incident its response is looked at, at most [s vehicle time].
-RESPONSE_WINDOW_S = 30.0
+OUTCOME_WINDOW_S = 30.0
 
 
 def with_outcomes(records: list[dict[str, Any]], runlog: Any,
                   statustext: list[tuple[float, str]], plan_end_s: float
                   ) -> list[dict[str, Any]]:
     """Each started incident's `outcome`: the tracking error over its span (to its
-    restore, else RESPONSE_WINDOW_S) against the same length before it, and what the
+    restore, else OUTCOME_WINDOW_S) against the same length before it, and what the
     vehicle said meanwhile (its STATUSTEXTs)."""
-    import numpy as np
+    from rehearsal.metrics import tracking_errors
 
     t = runlog.col("t_s")
-    e = np.hypot(runlog.col("x_m") - runlog.col("xd_m"), runlog.col("y_m") - runlog.col("yd_m"))
+    e, _ = tracking_errors(runlog)
     out = []
     for rec in records:
         rec = dict(rec)
@@ -49,8 +49,8 @@ def with_outcomes(records: list[dict[str, Any]], runlog: Any,
             ends = [r.get("applied_t_s", r["t_s"]) for r in records
                     if r["phase"] == "restored" and r["index"] == rec["index"]]
             # to its restore when it has one (a wall-clock GCS silence spans many sim
-            # seconds in lockstep), else RESPONSE_WINDOW_S
-            t1 = min(min(ends) if ends else t0 + RESPONSE_WINDOW_S, plan_end_s)
+            # seconds in lockstep), else OUTCOME_WINDOW_S
+            t1 = min(min(ends) if ends else t0 + OUTCOME_WINDOW_S, plan_end_s)
             during = (t >= t0) & (t < t1)
             before = (t >= t0 - (t1 - t0)) & (t < t0)
             said = [(round(ts, 2), text) for ts, text in statustext if t0 <= ts < t1 + 5.0]

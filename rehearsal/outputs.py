@@ -14,7 +14,7 @@ import numpy as np
 from autopilot.core.vehicle_model import load_vehicle_model
 from autopilot.planning.feasibility import Feasibility
 from gcs_scripts.monitor import MonitorResult
-from rehearsal.incident_report import incident_event_rows, incident_lines
+from rehearsal.incident_report import incident_event_rows
 from rehearsal.merge import CONTROL_HZ, failed_thrusters, read_events, read_json
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import Mission
@@ -90,7 +90,3 @@ def write_report(out: Path, mission: Mission, metrics: dict, runlog: RunLog,
                                          metrics.get("incidents") or []),
                  plan_s=mission.duration_s, thesis=scn.thesis if scn is not None else None,
                  feasibility=feasibility, figures=figures)
-    outcomes = incident_lines(metrics)
-    if outcomes:
-        with (out / "report.md").open("a", encoding="utf-8") as fh:
-            fh.write(outcomes)

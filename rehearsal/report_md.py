@@ -14,6 +14,7 @@ import numpy as np
 
 from links.gcs import Mode
 from links.sim import THRUSTER_POSITIONS
+from rehearsal.incident_report import incident_lines
 from rehearsal.metrics import tracking_errors
 from rehearsal.report import navigation_lines, row_table
 from rehearsal.runlog import RunLog
@@ -381,5 +382,5 @@ def report_text(*, title: str, description: str, metrics: dict, events: list[dic
     feas = feasibility_lines(m.get("feasibility"), m)
     retimed = retime_lines(m.get("retimed"), m)
     parts += ["\n" + feas if feas else "", "\n" + retimed if retimed else "",
-              "\n", other_events_lines(events)]
+              "\n", other_events_lines(events), incident_lines(m)]
     return "".join(parts)

@@ -12,12 +12,14 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+from links.sim_params import from_cw_north_deg
 from sitl.environment import Environment, Flow
 
 
 def from_compass_deg(direction_enu_deg: float) -> float:
-    """Direction of travel, CCW from east -> the compass direction it comes from [deg]."""
-    return round((90.0 - direction_enu_deg + 180.0) % 360.0, 6)
+    """Direction of travel, CCW from east -> the compass direction it comes from [deg]
+    (the SIM_* convention, links.sim_params), rounded for the report."""
+    return round(from_cw_north_deg(direction_enu_deg), 6)
 
 
 def flow_conditions(flow: Flow) -> dict:

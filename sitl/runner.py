@@ -182,6 +182,8 @@ class SitlRunner:
     def serve_params(self) -> None:
         """Answer the SIM_* messages queued by the link: a set is applied now (at a frame
         boundary) and answered with the value in force, the old one when refused."""
+        if not self.link.param_requests:  # every frame: nothing asked, nothing to build
+            return
         requests, self.link.param_requests = self.link.param_requests, []
         out = []
         for req in requests:
