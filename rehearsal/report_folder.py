@@ -36,7 +36,8 @@ def vehicle_event_rows(events: Iterable[object]) -> list[dict]:
         name = type(e).__name__
         if name in _PROTOCOL_EVENTS or not dataclasses.is_dataclass(e):
             continue
-        rows.append({"kind": event_kind(name), **dataclasses.asdict(e)})
+        kind = getattr(type(e), "KIND", None) or event_kind(name)  # as the autopilot logs it
+        rows.append({"kind": kind, **dataclasses.asdict(e)})
     return rows
 
 

@@ -320,3 +320,14 @@ def test_the_estimate_figure_follows_the_feedback_flown_not_a_stray_fix_in_the_l
         assert ("estimate.png" in figs) is expected, on_estimate
         for f in figs.values():
             plt.close(f)
+
+
+def test_an_offline_failsafe_is_logged_under_the_kind_the_autopilot_uses():
+    """The offline runner's FailsafeChanged rows are kind "failsafe", as events.jsonl has
+    them, so its report lists them with the failsafes and the verdict sees them."""
+    from autopilot.vehicle.events import FailsafeChanged
+
+    rows = vehicle_event_rows([FailsafeChanged(3.0, "gcs", True, "RTL", 11)])
+    assert rows == [{"kind": "failsafe", "t_s": 3.0, "type": "gcs", "active": True,
+                     "action": "RTL", "mode": 11}]
+    assert "| 3.0 s | gcs failsafe | RTL |" in incidents_lines(rows)

@@ -8,6 +8,7 @@ the offline runner records them. Nobody parses event text to learn what happened
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +76,9 @@ class FailsafeChanged:
     "battery_low", "battery_critical", "fence", "sim_link" or "thrusters"; action: what
     the vehicle did ("RTL", "HOLD", "SMART_RTL", "LOITER", "disarm", "continue",
     "report", "none"); mode: the mode after it (links.gcs.Mode)."""
+
+    #: The kind both runners log it under (events.jsonl, events.json).
+    KIND: ClassVar[str] = "failsafe"
 
     t_s: float
     type: str

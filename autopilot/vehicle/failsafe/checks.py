@@ -96,7 +96,7 @@ class FailsafeChecks:
         t = self.sim_time_s
         self._events.append(FailsafeChanged(t, kind, active, action, int(self.mode)))
         if self.log is not None:
-            self.log.event(t, "failsafe", type=kind, active=active, action=action,
+            self.log.event(t, FailsafeChanged.KIND, type=kind, active=active, action=action,
                            mode=int(self.mode))
 
     def _take_action(self, action: int) -> str:
