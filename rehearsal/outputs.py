@@ -63,7 +63,8 @@ def rehearsal_metrics(mission: Mission, runlog: RunLog, *, seed: int, wall_s: fl
     m["rehearsal"] = {"mode": "realtime" if realtime else "lockstep",
                       "speed": speed if realtime else None, "exit_codes": exit_codes,
                       "items_reached": flight.reached, "mission_complete": flight.completed,
-                      "params_unknown_to_autopilot": params_unknown}
+                      "params_unknown_to_autopilot": params_unknown,
+                      "answer_lag": summary.get("answer_lag") if realtime else None}
     return m
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from links.gcs import Mode
 from links.sim import THRUSTER_POSITIONS
 from rehearsal.incident_report import incident_lines
+from rehearsal.merge import CONTROL_HZ
 from rehearsal.metrics import tracking_errors
 from rehearsal.report import navigation_lines, row_table
 from rehearsal.runlog import RunLog
@@ -26,6 +27,9 @@ RESPONSE_WINDOW_S = 10.0
 #: Kinds with a section of their own; everything else goes to "Other events".
 _SECTIONED = frozenset({"failsafe", "incident", "fault", "thruster_failed", "left_fit_box",
                         "back_in_fit_box", "capsized", "nonfinite", "statustext"})
+#: Real time: answers later than this many control periods (p99) mean the machine did
+#: not keep the pace, so the controller flew with delay a real boat would not have.
+LAG_WARN_PERIODS = 3
 #: Bookkeeping kinds of the sitl that tell a user nothing (docs/report.md#events).
 _QUIET = frozenset({"first_actuator", "stop"})
 
@@ -360,6 +364,25 @@ def retime_lines(r: dict | None, metrics: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def pace_lines(metrics: dict) -> str:
+    """Real time only: how late the autopilot's answers reached the simulator, in sim
+    time (sitl_summary.json answer_lag), and a warning when that is the machine's doing."""
+    r = metrics.get("rehearsal") or {}
+    lag = r.get("answer_lag")
+    if r.get("mode") != "realtime" or not lag or not lag.get("count"):
+        return ""
+    text = (f"Real time at {r['speed']:g}x: the autopilot's answers reached the simulator "
+            f"{lag['p50_ms']:.0f} ms (median) / {lag['p99_ms']:.0f} ms (p99) / "
+            f"{lag['max_ms']:.0f} ms (max) of sim time after their frame.")
+    period_ms = 1e3 / CONTROL_HZ
+    if lag["p99_ms"] > LAG_WARN_PERIODS * period_ms:
+        text += (f" That is more than {LAG_WARN_PERIODS} control periods: this machine did not "
+                 f"keep up with --speed {r['speed']:g}, so the controller flew with a delay "
+                 "the boat does not have and the tracking above is worse than the boat's; "
+                 "rehearse in lockstep (the default) or at a lower --speed.")
+    return text + "\n"
+
+
 # ------------------------------------------------------------------------ the file
 
 
@@ -378,7 +401,7 @@ def report_text(*, title: str, description: str, metrics: dict, events: list[dic
              f"\n{seconds(m['sim_time_s'])} simulated in {seconds(m['wall_time_s'])} "
              f"({m['realtime_factor']:.0f}x real time); thrust saturated "
              f"{percent(m['thrust_saturated_fraction'])} of the time; energy "
-             f"{m['energy_wh']:.1f} Wh.\n", navigation_lines(m)]
+             f"{m['energy_wh']:.1f} Wh.\n", pace_lines(m), navigation_lines(m)]
     feas = feasibility_lines(m.get("feasibility"), m)
     retimed = retime_lines(m.get("retimed"), m)
     parts += ["\n" + feas if feas else "", "\n" + retimed if retimed else "",

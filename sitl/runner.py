@@ -119,6 +119,8 @@ class SitlRunner:
         self.stop_reason: str | None = None
         self.mode = "waiting" if opt.lockstep else "realtime"
         self.lateness_ms = array("d")
+        #: real time: how far sim time had run past each answered frame [ms sim]
+        self.answer_lag_ms = array("d")
         self._status_mark = 0
         self.last_refresh_t_s = -math.inf
         self._esc_timed_out = False
@@ -421,6 +423,7 @@ class SitlRunner:
         if free_run:
             return True
         m = msgs[-1]
+        self.answer_lag_ms.append((self.sim.t_s - m.time_usec * 1e-6) * 1e3)
         self._cast_off(any(x.armed for x in msgs))
         if self.first_actuator_t_s is None:
             self._on_first_command(m.pwm_us)
@@ -436,10 +439,6 @@ class SitlRunner:
         """sitl_summary.json: what the rehearsal reads back, including the vessel profile
         actually run (it may differ from what the caller assumed)."""
         wall = time.perf_counter() - self.wall0
-        late = np.asarray(self.lateness_ms)
-        stats = ({"count": len(late), "p50_ms": float(np.percentile(late, 50)),
-                  "p99_ms": float(np.percentile(late, 99)), "max_ms": float(late.max())}
-                 if len(late) else {"count": 0})
         lock_fps = self.lockstep_frames / self.lockstep_wall_s if self.lockstep_wall_s else None
         return {
             "mode": "lockstep" if self.opt.lockstep else "realtime",
@@ -448,7 +447,8 @@ class SitlRunner:
             "wall_time_s": wall, "lockstep_frames": self.lockstep_frames,
             "lockstep_wall_s": self.lockstep_wall_s, "lockstep_frames_per_s": lock_fps,
             "peer_gone_count": self.peer_gone_count, "link": self.link.counters.as_dict(),
-            "step_lateness": stats, "final_pwm_us": self.pwm.tolist(),
+            "step_lateness": _spread(self.lateness_ms),
+            "answer_lag": _spread(self.answer_lag_ms), "final_pwm_us": self.pwm.tolist(),
             "fit_box_excursions": int(self.sim.fit_excursions[0]),
             "capsized": bool(self.sim.capsized[0]),
             "conditions": run_conditions(
@@ -457,6 +457,15 @@ class SitlRunner:
                 seed=self.opt.seed,
                 faults=[(f.thruster, f.mode, f.value, f.at_s) for f in self.opt.faults]),
         }
+
+
+def _spread(samples_ms: array) -> dict:
+    """count, p50/p99/max [ms] of a real-time series (count 0 when there is none)."""
+    x = np.asarray(samples_ms)
+    if not len(x):
+        return {"count": 0}
+    return {"count": len(x), "p50_ms": float(np.percentile(x, 50)),
+            "p99_ms": float(np.percentile(x, 99)), "max_ms": float(x.max())}
 
 
 def _pwm_text(pwm: np.ndarray) -> str:

@@ -131,20 +131,29 @@ def test_ground_station_mission_files_rehearse_to_completion_in_wind_and_current
     assert (tmp_path / "out" / "metrics.json").exists()
 
 
-def test_bare_track_file_in_real_time_at_speed_5_with_figures(tmp_path):
-    """A track file (no scenario around it) rehearsed with --realtime --speed 5: the sitl
-    paces itself to 5x the wall clock, the track is flown on the EKF with RTK fixes, the
-    offline runner's figures are written."""
+def test_bare_track_file_in_real_time_at_speed_2_with_figures(tmp_path):
+    """A track file (no scenario around it) rehearsed with --realtime --speed 2: the sitl
+    paces itself to 2x the wall clock, the track is flown on the EKF with RTK fixes, the
+    offline runner's figures are written, the report states how late the answers came.
+
+    Speed 2, not more: the autopilot's step on the EKF costs ~0.9 ms, so 5x needs about
+    half a core; with the other CI worker's lockstep pair taking both cores its answers
+    fell 200 ms (sim) behind at p99 and the boat lost the line (0.17-3.7 m), as a real
+    boat would with that delay. The report warns of it (test_report.py)."""
     track = REPO / "missions" / "tracks" / "track5_line.toml"
-    res = rehearse(track, tmp_path / "rt", realtime=True, speed=5.0, duration_s=10.0,
+    res = rehearse(track, tmp_path / "rt", realtime=True, speed=2.0, duration_s=10.0,
                    sensors="rtk")
     m = res.metrics
     assert m["sim_time_s"] == pytest.approx(10.0, abs=0.011)
     summary = json.loads((tmp_path / "rt" / "logs" / "sitl" / "sitl_summary.json").read_text())
     assert summary["mode"] == "realtime"
-    assert summary["sim_time_s"] / summary["wall_time_s"] == pytest.approx(5.0, rel=0.05)
+    assert summary["sim_time_s"] / summary["wall_time_s"] == pytest.approx(2.0, rel=0.05)
     # the plan's own figure (arming to the end seen over MAVLink) includes the link's latency
-    assert 3.0 < m["realtime_factor"] <= 5.2
+    assert 1.5 < m["realtime_factor"] <= 2.1
+    lag = m["rehearsal"]["answer_lag"]
+    assert lag == summary["answer_lag"] and lag["count"] > 500  # 1000 frames, drained in batches
+    assert 0.0 <= lag["p50_ms"] <= lag["p99_ms"] <= lag["max_ms"]
+    assert "of sim time after their frame" in (tmp_path / "rt" / "report.md").read_text()
     assert m["e_xy_m"]["max"] < 0.10
     assert res.exit_codes == {"roboboat-sitl": 0, "roboboat-autopilot": 0}
     assert_figures(tmp_path / "rt")

@@ -18,10 +18,12 @@ from links.sim import THRUSTER_POSITIONS
 from rehearsal.report import build_figures, saturated_spans
 from rehearsal.report_folder import event_rows, vehicle_event_rows, write_folder
 from rehearsal.report_md import (
+    LAG_WARN_PERIODS,
     conditions_lines,
     incidents_lines,
     length,
     other_events_lines,
+    pace_lines,
     percent,
     report_text,
     seconds,
@@ -331,3 +333,17 @@ def test_an_offline_failsafe_is_logged_under_the_kind_the_autopilot_uses():
     assert rows == [{"kind": "failsafe", "t_s": 3.0, "type": "gcs", "active": True,
                      "action": "RTL", "mode": 11}]
     assert "| 3.0 s | gcs failsafe | RTL |" in incidents_lines(rows)
+
+
+def test_real_time_answer_lag_is_reported_and_a_machine_that_fell_behind_is_named():
+    """The warning is drawn at LAG_WARN_PERIODS control periods of p99 lag (10 ms each at
+    100 Hz): below it the sentence only states the lag, above it names the cause."""
+    def m(p99_ms):
+        return {"rehearsal": {"mode": "realtime", "speed": 5.0, "answer_lag": {
+            "count": 900, "p50_ms": 0.0, "p99_ms": p99_ms, "max_ms": 250.0}}}
+    kept = pace_lines(m(10.0 * LAG_WARN_PERIODS - 5.0))
+    assert "0 ms (median) / 25 ms (p99) / 250 ms (max)" in kept
+    assert "did not keep up" not in kept
+    late = pace_lines(m(200.0))
+    assert "did not keep up with --speed 5" in late and "lockstep" in late
+    assert pace_lines({"rehearsal": {"mode": "lockstep", "speed": None}}) == ""
