@@ -348,6 +348,37 @@ def test_param_set_changes_the_loop_and_out_of_range_is_refused(stack):
     assert max(abs(p - 1500) for p in servo_pwm(stack)) > 20
 
 
+def _param_values(conn, name: str) -> list[float]:
+    """Every PARAM_VALUE for `name` already received on conn (drained, not waited for)."""
+    out = []
+    while (m := conn.recv_match(type="PARAM_VALUE", blocking=False)) is not None:
+        if m.param_id == name:
+            out.append(m.param_value)
+    return out
+
+
+def test_an_accepted_param_set_reaches_every_ground_station_once(tmp_path):
+    """Two ground stations on TCP: the one that sets a parameter gets one PARAM_VALUE, the
+    other gets the same value unasked (ArduPilot's notify goes to every active channel);
+    a refused set is answered to the setter only, with the old value."""
+    with Stack(tmp_path, with_sitl=False) as st:
+        other = mavutil.mavlink_connection(f"tcp:127.0.0.1:{st.tcp_port}", source_system=254)
+        try:
+            assert other.wait_heartbeat(timeout=10) is not None
+            time.sleep(0.3)
+            _param_values(st.conn, "WP_SPEED"), _param_values(other, "WP_SPEED")
+            st.conn.mav.param_set_send(1, 1, b"WP_SPEED", 1.5, M.MAV_PARAM_TYPE_REAL32)
+            time.sleep(1.0)
+            assert _param_values(st.conn, "WP_SPEED") == [pytest.approx(1.5)]
+            assert _param_values(other, "WP_SPEED") == [pytest.approx(1.5)]
+            st.conn.mav.param_set_send(1, 1, b"WP_SPEED", -3.0, M.MAV_PARAM_TYPE_REAL32)
+            time.sleep(1.0)
+            assert _param_values(st.conn, "WP_SPEED") == [pytest.approx(1.5)]  # refused
+            assert _param_values(other, "WP_SPEED") == []
+        finally:
+            other.close()
+
+
 def test_dead_thruster_detected_from_esc_telemetry_and_mission_still_completes(tmp_path):
     with Stack(tmp_path, sitl_args=["--fault", "1:dead@0"]) as s:
         start_u_mission(s)

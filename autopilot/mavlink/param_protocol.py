@@ -4,7 +4,9 @@
 a list is streamed, paced so a slow link is not flooded, to the link that asked for it
 only, as ArduPilot queues it per channel (`link_chunks`; a request without a link is
 paced out through `tick`); `tick` also broadcasts PARAM_VALUE for changes made by other
-code, as ArduPilot does. Integers travel as MAV_PARAM_TYPE_INT32 with
+code, as ArduPilot does, and `take_echoes` gives every other link the PARAM_VALUE of an
+accepted PARAM_SET, so a second ground station sees the first one's change without
+reading it (docs/links.md#parameters). Integers travel as MAV_PARAM_TYPE_INT32 with
 ArduPilot's PARAM_ENCODE_C_CAST convention (the integer's float value, not its bits).
 """
 
@@ -60,6 +62,7 @@ class ParamProtocol:
         self._lists: dict[object, tuple[int, float]] = {}
         self._answering: str | None = None
         self._changed: list[str] = []
+        self._echoes: list[tuple[object, str]] = []  # (the setting link, name)
         store.add_listener(self._on_change)
 
     @property
@@ -92,7 +95,14 @@ class ParamProtocol:
             return self._stream_chunk(link, now)
         if kind == "PARAM_REQUEST_READ":
             return self._handle_read(msg)
-        return self._handle_set(msg)
+        return self._handle_set(msg, link)
+
+    def take_echoes(self) -> list[tuple[object, Any]]:
+        """(setting link, PARAM_VALUE) of each PARAM_SET accepted since the last call: for
+        every link but the setting one, which had its answer from `handle`."""
+        out = [(link, self.param_value_msg(name)) for link, name in self._echoes]
+        self._echoes.clear()
+        return out
 
     def tick(self, now: float) -> list[Any]:
         """For every link: broadcasts of other changes, and the next chunk of a list
@@ -135,7 +145,7 @@ class ParamProtocol:
             return statustext_msgs(mavlink.MAV_SEVERITY_WARNING, f"Unknown param {name}")
         return [self.param_value_msg(name)]
 
-    def _handle_set(self, msg: Any) -> list[Any]:
+    def _handle_set(self, msg: Any, link: object) -> list[Any]:
         name = _decode_param_id(msg.param_id)
         if name not in self.store:
             return statustext_msgs(mavlink.MAV_SEVERITY_WARNING, f"Unknown param {name}")
@@ -147,6 +157,8 @@ class ParamProtocol:
             spec = self.store.spec(name)
             text = f"{name} {float(msg.param_value):g} refused: range {spec.range_text()}"
             out += statustext_msgs(mavlink.MAV_SEVERITY_WARNING, text)
+        else:
+            self._echoes.append((link, name))
         finally:
             self._answering = None
         # Always answered with the current value: the new one, or the old one if refused.

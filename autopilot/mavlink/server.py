@@ -204,6 +204,11 @@ class VehicleServer:
             return self.ftp.handle(msg, now_s)
         return []
 
+    def take_param_echoes(self) -> list[tuple[StreamScheduler, list]]:
+        """(setting link's StreamScheduler, [PARAM_VALUE]) of each accepted PARAM_SET, for
+        every other link (ParamProtocol.take_echoes)."""
+        return [(link, [msg]) for link, msg in self.param_proto.take_echoes()]
+
     def tick_clock(self, now_s: float) -> None:
         self._now_wall_s = now_s
         self.vehicle.tick(now_s)
