@@ -95,11 +95,11 @@ class SimParams:
         sim, v = self.sim, self.values
         env = sim.environment
         if name in ("SIM_WIND_SPD", "SIM_WIND_DIR"):
-            sim.environment = dataclasses.replace(env, wind=Flow(
-                v["SIM_WIND_SPD"], toward_ccw_east_deg(v["SIM_WIND_DIR"])))
+            sim.environment = dataclasses.replace(env, wind=_mean_moved(
+                env.wind, v["SIM_WIND_SPD"], toward_ccw_east_deg(v["SIM_WIND_DIR"])))
         elif name in ("SIM_TIDE_SPEED", "SIM_TIDE_DIR"):
-            sim.environment = dataclasses.replace(env, current=Flow(
-                v["SIM_TIDE_SPEED"], toward_ccw_east_deg(v["SIM_TIDE_DIR"])))
+            sim.environment = dataclasses.replace(env, current=_mean_moved(
+                env.current, v["SIM_TIDE_SPEED"], toward_ccw_east_deg(v["SIM_TIDE_DIR"])))
         elif name == "SIM_WIND_TURB":
             turb = v[name]
             self._gust = None if turb == 0.0 else Disturbance(
@@ -141,6 +141,14 @@ class SimParams:
                     sim.set_fault(k, "stuck", float(sim.cmd[0, k]))
             else:
                 sim.set_fault(k, "ok")
+
+
+def _mean_moved(flow: Flow, speed_mps: float, direction_deg: float) -> Flow:
+    """The flow with a new mean speed [m/s] and direction [deg CCW from east, toward]: the
+    slow variation the options gave (amplitudes, period) is kept, its speed swing capped
+    at the new mean so the speed never goes negative."""
+    return dataclasses.replace(flow, speed_mps=speed_mps, direction_deg=direction_deg,
+                               speed_amplitude_mps=min(flow.speed_amplitude_mps, speed_mps))
 
 
 def _fixed_supply(sim: Simulator) -> float | None:

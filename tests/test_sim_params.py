@@ -110,6 +110,22 @@ def test_wind_from_the_north_at_6_mps_blows_south_from_the_next_step():
     assert sim.U[0, WIND] == pytest.approx([0.0, -6.0], abs=1e-12)
 
 
+def test_a_new_mean_wind_or_tide_keeps_the_slow_variation_the_options_gave():
+    varying = Flow(3.0, 0.0, speed_amplitude_mps=1.0, direction_amplitude_deg=20.0,
+                   period_s=300.0)
+    sim, _s, p = make(Environment(current=varying, wind=varying))
+    p.set("SIM_WIND_SPD", 6.0)
+    p.set("SIM_TIDE_SPEED", 0.5)  # below the amplitude: the swing is capped at the mean
+    wind, tide = sim.environment.wind, sim.environment.current
+    assert (wind.speed_mps, wind.speed_amplitude_mps, wind.direction_amplitude_deg,
+            wind.period_s) == (6.0, 1.0, 20.0, 300.0)
+    assert (tide.speed_mps, tide.speed_amplitude_mps, tide.period_s) == (0.5, 0.5, 300.0)
+    # a quarter period in: the speed at its crest, the direction swung by its amplitude
+    vx, vy = wind.velocity(75.0)
+    assert math.hypot(vx, vy) == pytest.approx(7.0)
+    assert math.degrees(math.atan2(vy, vx)) == pytest.approx(wind.direction_deg + 20.0)
+
+
 def test_tide_sets_the_water_current_and_the_hull_drifts_with_it():
     sim, _s, p = make(supply_v=None)
     p.set("SIM_TIDE_SPEED", 0.5)
