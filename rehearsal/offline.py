@@ -36,6 +36,7 @@ from autopilot.planning.retiming import RetimedResult, retime
 from autopilot.vehicle.events import StatusText
 from autopilot.vehicle.vehicle import Vehicle
 from links.gcs import Mode
+from links.sim import N_THRUSTERS
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import initial_pose
 from rehearsal.report import summary_line
@@ -44,6 +45,7 @@ from rehearsal.runlog import IDX, RunLog
 from rehearsal.scenario import Scenario, ScenarioError, autopilot_params, load_scenario
 from rehearsal.sensor_frames import SensorFrames
 from sitl.conditions import run_conditions
+from sitl.esc import charge_mah
 from sitl.frames import planar_truth
 from sitl.options import SitlOptions
 from sitl.sensor_faults import GpsFault
@@ -118,18 +120,20 @@ def offline_vehicle(scn: Scenario, model: VehicleModel, ideal: bool,
     return vehicle
 
 
-def _esc(sim: Simulator) -> EscSample:
-    return EscSample(float(sim.voltage_v[0]), sim.current_a[0].copy(), sim.rpm[0].copy())
+def _esc(sim: Simulator, consumed_mah: np.ndarray) -> EscSample:
+    """The ESC telemetry of this frame, with each ESC's charge counter (the sitl's)."""
+    return EscSample(float(sim.voltage_v[0]), sim.current_a[0].copy(), sim.rpm[0].copy(),
+                     consumed_mah.copy())
 
 
-def _frame(sim: Simulator, k: int, t_s: float) -> SensorFrame:
+def _frame(sim: Simulator, k: int, t_s: float, consumed_mah: np.ndarray) -> SensorFrame:
     """What the autopilot would learn from frame k with truth feedback: truth, the ESCs,
     and a GPS fix at the local origin (home) on the first frame."""
     truth = planar_truth(sim.X)[0]
     gps = GpsFix(*DEFAULT_HOME, 0.0, 0.0, 3) if k == 0 else None
     zero = (0.0, 0.0, 0.0)
     return SensorFrame(round(t_s * 1e6), tuple(float(v) for v in truth), zero, zero, zero,
-                       _esc(sim), gps, t_s=t_s)
+                       _esc(sim, consumed_mah), gps, t_s=t_s)
 
 
 def _arm_in_auto(vehicle: Vehicle, scn: Scenario) -> None:
@@ -187,6 +191,7 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     runlog = RunLog(n_ctrl)
     dt_c = 1.0 / CONTROL_HZ
     failed_applied = False
+    mah = np.zeros(N_THRUSTERS)  # each ESC's consumed charge [mAh], as the sitl counts it
     wall0 = time.perf_counter()
     bar = tqdm(total=n_ctrl, disable=not progress, unit="step", desc=scn.name, leave=False,
                mininterval=0.5)
@@ -199,8 +204,8 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
                 mask = sum(1 << i for i in scn.failed_thrusters)
                 vehicle.params.set("THR_DISABLE", mask)
             failed_applied = True
-        f = _frame(sim, k, t) if source is None else source.frame(
-            sim, round(t * 1e6), t, _esc(sim))
+        f = _frame(sim, k, t, mah) if source is None else source.frame(
+            sim, round(t * 1e6), t, _esc(sim, mah))
         pwm = vehicle.on_frame(f)
         if k == 0:  # the lockstep start: arm in AUTO at t = 0, then answer frame 0
             _arm_in_auto(vehicle, scn)
@@ -228,6 +233,7 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
         if on_step is not None:
             on_step(vehicle, t)
         sim.step(cmd, nsub)
+        mah += charge_mah(sim.current_a[0], dt_c)
         row[IDX["f1_n"]:IDX["f4_n"] + 1] = sim.thrust_n[0]
         row[IDX["fdx_n"]:IDX["fdy_n"] + 1] = sim.U[0, DISTURBANCE]
         row[IDX["voltage_v"]] = sim.voltage_v[0]
@@ -238,7 +244,7 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
         if k % 100 == 0:
             bar.update(100)
     # the ESC sample of the last step reaches the vehicle as the next frame would bring it
-    vehicle.on_frame(_frame(sim, n_ctrl, n_ctrl * dt_c))
+    vehicle.on_frame(_frame(sim, n_ctrl, n_ctrl * dt_c, mah))
     bar.close()
     wall = time.perf_counter() - wall0
     metrics = compute_metrics(runlog, scenario=scn.name, seed=seed, wall_time_s=wall,

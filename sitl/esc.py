@@ -47,6 +47,13 @@ from sitl.thrust_curve import T200Table, grid_bilinear, load_t200_table, pwm_for
 DEFAULT_TAU_S = 0.1
 
 
+def charge_mah(current_a: np.ndarray, dt_s: float) -> np.ndarray:
+    """Charge [mAh] each ESC counts over dt_s [s] at current_a [A]: what its telemetry's
+    consumed counter adds (A*s / 3.6 = mAh); the sitl and the offline runner both count
+    with it, so their batteries drain alike."""
+    return current_a * (dt_s / 3.6)
+
+
 class EscFault(IntEnum):
     """Fault modes understood by ``esc_substep`` (the integer is what the kernel sees)."""
 

@@ -42,6 +42,7 @@ import numpy as np
 from links.sim import N_THRUSTERS, NEUTRAL_PWM_US
 from links.sim_params import SIM_PARAM_NAMES, SIM_PARAMS
 from sitl.conditions import run_conditions
+from sitl.esc import charge_mah
 from sitl.options import SitlOptions
 from sitl.sensor_faults import GpsFaultSchedule
 from sitl.sensors import SensorSuite, sample_truth
@@ -239,7 +240,7 @@ class SitlRunner:
                              sim.U[0, DISTURBANCE], float(sim.voltage_v[0]),
                              float(sim.supply[0, Supply.CURRENT_A]), self.frame_pwm,
                              np.concatenate((sim.U[0, WIND], sim.U[0, WATER_CURRENT])))
-        self.esc_mah += sim.current_a[0] * (self.frame_dt_s / 3.6)  # A*s -> mAh
+        self.esc_mah += charge_mah(sim.current_a[0], self.frame_dt_s)
         self.k += 1
         self.serve_params()  # applied from this frame on: the next truth row shows it
         self._build_frame()

@@ -12,7 +12,7 @@ import pytest
 
 from autopilot.core.vehicle_model import load_vehicle_model
 from rehearsal.metrics import tracking_errors, without_wall_clock
-from rehearsal.offline import feasibility_of, main, run_offline
+from rehearsal.offline import CONTROL_HZ, feasibility_of, main, run_offline
 from rehearsal.scenario import ScenarioError, load_scenario
 from rehearsal.thesis_table import format_table
 from sitl.environment import Environment
@@ -292,3 +292,16 @@ def test_retimed_infeasible_references_fit_the_envelope_and_are_tracked(sim):
     assert res["feasibility"]["spans_over_100pct_s"] == []
     assert res["e_xy_m"]["mean"] < 0.5 * plain["e_xy_m"]["mean"]
     assert res["thrust_saturated_fraction"] < 0.5 * plain["thrust_saturated_fraction"]
+
+
+def test_the_offline_battery_drains_as_the_sitls_does():
+    """The ESC samples carry each ESC's charge counter (sitl.esc.charge_mah, as the sitl
+    counts it), so the autopilot's ESC battery monitor drains offline too."""
+    seen = {}
+    res = run_offline(scenario(3), duration_s=20.0,
+                      on_step=lambda vehicle, _t: seen.setdefault("vehicle", vehicle))
+    bat = seen["vehicle"].battery.state()
+    pack_mah = float(np.sum(res.log.col("current_a"))) / CONTROL_HZ / 3.6
+    assert pack_mah > 5.0  # 20 s at tens of amps
+    assert bat.consumed_mah == pytest.approx(pack_mah, rel=1e-9)
+    assert bat.remaining_pct < 100
