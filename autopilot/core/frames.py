@@ -113,6 +113,14 @@ def geodetic_to_local_enu(lat_deg: float, lon_deg: float, alt_m: float,
     return float(e), float(n), float(u)
 
 
+def planar_local_m(lat_deg: float, lon_deg: float,
+                   origin: tuple[float, float, float]) -> tuple[float, float]:
+    """lat/lon -> (x east, y north) [m] from the origin (lat, lon, alt), taken at the
+    origin's altitude: the boat's plane, so a position's height never tilts it."""
+    x, y, _ = geodetic_to_local_enu(lat_deg, lon_deg, origin[2], origin)
+    return x, y
+
+
 def local_enu_to_geodetic(x_m: float, y_m: float, z_m: float,
                           home: tuple[float, float, float]) -> tuple[float, float, float]:
     """Local ENU metres relative to home -> WGS-84 (lat deg, lon deg, alt m)."""

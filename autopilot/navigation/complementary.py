@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from autopilot.core.frames import geodetic_to_local_enu, ned_heading_to_enu_yaw, wrap_pi
+from autopilot.core.frames import ned_heading_to_enu_yaw, planar_local_m, wrap_pi
 from autopilot.core.messages import SensorFrame
 
 
@@ -36,8 +36,7 @@ class ComplementaryEstimator:
         if self.state is None:
             x = y = 0.0
             if frame.gps is not None:
-                x, y, _ = geodetic_to_local_enu(frame.gps.lat_deg, frame.gps.lon_deg,
-                                                self.home[2], self.home)
+                x, y = planar_local_m(frame.gps.lat_deg, frame.gps.lon_deg, self.home)
             self.state = [x, y, psi_mag, 0.0, 0.0, r]
             self._t_s = frame.t_s
             return tuple(self.state)  # type: ignore[return-value]
@@ -50,8 +49,7 @@ class ComplementaryEstimator:
         st[2] += self.k_psi * wrap_pi(psi_mag - st[2])
         st[5] = r
         if frame.gps is not None and frame.gps.fix_type >= 3:
-            gx, gy, _ = geodetic_to_local_enu(frame.gps.lat_deg, frame.gps.lon_deg,
-                                              self.home[2], self.home)
+            gx, gy = planar_local_m(frame.gps.lat_deg, frame.gps.lon_deg, self.home)
             st[0] += self.k_pos * (gx - st[0])
             st[1] += self.k_pos * (gy - st[1])
             st[3] += self.k_vel * (frame.gps.ve_mps - st[3])

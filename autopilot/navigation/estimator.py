@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.core.frames import geodetic_to_local_enu
+from autopilot.core.frames import planar_local_m
 from autopilot.core.messages import EstimatorStatus, GpsFix, SensorFrame
 from autopilot.navigation.attitude import (
     TiltFilter,
@@ -125,8 +125,7 @@ class NavEstimator:
         return max(eph, self.cfg.gps_pos_noise_m) ** 2
 
     def _gps_local(self, gps: GpsFix) -> tuple[float, float]:
-        x, y, _ = geodetic_to_local_enu(gps.lat_deg, gps.lon_deg, self.origin[2], self.origin)
-        return x, y
+        return planar_local_m(gps.lat_deg, gps.lon_deg, self.origin)
 
     def _uses_compass(self, t_s: float) -> bool:
         src = self.cfg.yaw_source

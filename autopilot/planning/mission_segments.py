@@ -43,7 +43,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
-from autopilot.core.frames import geodetic_to_local_enu, ned_heading_to_enu_yaw, wrap_pi
+from autopilot.core.frames import ned_heading_to_enu_yaw, planar_local_m, wrap_pi
 from autopilot.core.trajectory import (
     CourseHeading,
     FixedHeading,
@@ -249,8 +249,7 @@ class MissionRunner:
 
     # --- geometry ----------------------------------------------------------------
     def local(self, item: MissionItem) -> tuple[float, float]:
-        x, y, _ = geodetic_to_local_enu(item.lat_deg, item.lon_deg, self.origin[2], self.origin)
-        return float(x), float(y)
+        return planar_local_m(item.lat_deg, item.lon_deg, self.origin)
 
     def rtl_point(self, from_m: tuple[float, float], home_m: tuple[float, float]
                   ) -> tuple[float, float]:
@@ -440,6 +439,6 @@ def mission_plan(items: Sequence[MissionItem], home: tuple[float, float, float],
     Raises PlanError when the mission has no navigation item or its waypoints cannot
     form a trajectory (the message names the item)."""
     origin = home if origin is None else origin
-    hx, hy, _ = geodetic_to_local_enu(home[0], home[1], origin[2], origin)
-    runner = MissionRunner(items, (float(hx), float(hy)), origin, settings, start_seq, rally_m)
+    runner = MissionRunner(items, planar_local_m(home[0], home[1], origin), origin, settings,
+                           start_seq, rally_m)
     return runner.first(start_m, start_psi_rad)

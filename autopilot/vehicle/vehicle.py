@@ -30,10 +30,7 @@ import numpy as np
 from autopilot.control.controller import ControlOutput, TrackingController
 from autopilot.control.esc_monitor import EscMonitor
 from autopilot.control.rate_loop import RateSpeedLoop
-from autopilot.core.frames import (
-    geodetic_to_local_enu,
-    local_enu_to_geodetic,
-)
+from autopilot.core.frames import local_enu_to_geodetic, planar_local_m
 from autopilot.core.messages import EscSample, EstimatorStatus, SensorFrame, VehicleState
 from autopilot.core.params import ParamStore
 from autopilot.core.trajectory import Trajectory
@@ -221,12 +218,10 @@ class Vehicle(AutoPlans, OperatorCommands, FailsafeChecks):
     @property
     def home_m(self) -> tuple[float, float]:
         """Home in the local frame."""
-        x, y, _ = geodetic_to_local_enu(self.home[0], self.home[1], self.origin[2], self.origin)
-        return float(x), float(y)
+        return planar_local_m(self.home[0], self.home[1], self.origin)
 
     def local_m(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        x, y, _ = geodetic_to_local_enu(lat_deg, lon_deg, self.origin[2], self.origin)
-        return float(x), float(y)
+        return planar_local_m(lat_deg, lon_deg, self.origin)
 
     def vehicle_state(self) -> VehicleState:
         return VehicleState(self.sim_time_s, *self.state)
