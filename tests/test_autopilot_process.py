@@ -22,6 +22,8 @@ import pytest
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil
 
+from rehearsal.processes import free_port
+
 pytestmark = pytest.mark.process  # starts processes (tests/conftest.py)
 
 M = mavutil.mavlink
@@ -30,21 +32,13 @@ HOME = (46.45, 6.6, 372.0)  # contract default home (sitl --home)
 NAN = float("nan")
 
 
-def free_port(kind: int = socket.SOCK_DGRAM) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 class Stack:
     """roboboat-autopilot (+ optionally roboboat-sitl --lockstep) on free ports."""
 
     def __init__(self, tmp: Path, sitl_args: list[str] | None = None, with_sitl: bool = True):
         self.tmp = tmp
         self.sim_port = free_port()
-        self.tcp_port = free_port(socket.SOCK_STREAM)
+        self.tcp_port = free_port("tcp")
         self.procs: list[subprocess.Popen] = []
         self.sitl_args = sitl_args or []
         self.with_sitl = with_sitl
