@@ -131,6 +131,27 @@ def test_ground_station_mission_files_rehearse_to_completion_in_wind_and_current
     assert (tmp_path / "out" / "metrics.json").exists()
 
 
+def test_a_waypoint_mission_flies_the_damped_hull_and_the_thesis_hull_would_capsize(
+        tmp_path):
+    """Only thesis scenarios fly the thesis's hull (no roll or pitch damping): a
+    ground-station mission gets the vessel file's default, `realistic`, and completes
+    upright; the same mission on the thesis hull rings its roll up until it capsizes
+    (docs/rehearsal.md#split)."""
+    square = REPO / "missions" / "examples" / "lake_square.plan"
+    assert "--profile" not in sitl_args(load_mission(square), 0, None)
+    assert sitl_args(load_mission(THESIS / "sim3.toml"), 0, None)[2:4] == ["--profile",
+                                                                          "thesis"]
+    res = rehearse(square, tmp_path / "default", figures=False, sensors="rtk")
+    m = res.metrics
+    assert res.monitor.completed and not m["capsized"]
+    assert m["vessel_profile"] == "realistic"
+    assert m["fit_box_excursions"] <= 5  # roll and pitch stay within the fitted +-5 deg
+    assert m["e_xy_m"]["max"] < 0.10
+    thesis = rehearse(square, tmp_path / "thesis", figures=False, sensors="rtk",
+                      duration_s=25.0, extra_sitl_args=["--profile", "thesis"])
+    assert thesis.metrics["vessel_profile"] == "thesis" and thesis.metrics["capsized"]
+
+
 def test_bare_track_file_in_real_time_at_speed_2_with_figures(tmp_path):
     """A track file (no scenario around it) rehearsed with --realtime --speed 2: the sitl
     paces itself to 2x the wall clock, the track is flown on the EKF with RTK fixes, the
