@@ -320,6 +320,17 @@ class Flight:
     end_east_north_m: tuple[float, float]  # reported position at the end
 
 
+async def finished_soon(mission: MissionRawAsync, within_s: float = 2.0) -> bool:
+    """is_mission_finished(), polled for a moment: it can lag the progress callback that
+    said current == total (the vehicle sends MISSION_ITEM_REACHED and MISSION_CURRENT with
+    state COMPLETE together; seen in about one run in ten, on both tests that ask)."""
+    deadline = time.monotonic() + within_s
+    while not (finished := await mission.is_mission_finished()) \
+            and time.monotonic() < deadline:
+        await asyncio.sleep(0.05)
+    return finished
+
+
 async def fly_mission(system: System) -> Flight:
     """Upload mission_items(), arm, start_mission(), record progress to completion,
     disarm."""
@@ -349,11 +360,7 @@ async def fly_mission(system: System) -> Flight:
         raise AssertionError(f"mission did not complete in 20 s; progress {progress}") \
             from None
     wall_s = time.monotonic() - t0
-    # is_mission_finished() can lag the progress callback (seen once in ~10 runs).
-    finished, deadline = False, time.monotonic() + 2.0
-    while not (finished := await mission.is_mission_finished()) \
-            and time.monotonic() < deadline:
-        await asyncio.sleep(0.05)
+    finished = await finished_soon(mission)
     position = await first_match(tel.subscribe_position(), lambda p: True, 5, "position")
     await action.disarm()
     await first_match(tel.subscribe_armed(), lambda a: not a, 2.0, "armed = False")
@@ -432,7 +439,7 @@ def test_mavsdk_mission_with_loiter_items_runs_to_completion_then_goto_and_hold(
         done = await first_match(mission.subscribe_mission_progress(),
                                  lambda p: p.total > 0 and p.current == p.total, 60.0,
                                  "mission progress current == total")
-        finished = await mission.is_mission_finished()
+        finished = await finished_soon(mission)
         lat, lon, _ = pymap3d.enu2geodetic(6.0, 6.0, 0.0, *HOME)
         await action.goto_location(float(lat), float(lon), HOME[2], math.nan)
         mode = await first_match(tel.subscribe_flight_mode(),
