@@ -135,8 +135,9 @@ def run_loop(server: VehicleServer, sim: SimClient, gcs: GcsLink, log: ControlLo
                         tel.frame(frame.time_usec)
         for msg, ep in gcs.receive(readable):
             gcs.send(ep, server.handle(msg, now, ep.streams))
-        for setter, msgs in server.take_param_echoes():  # the other ground stations
-            gcs.broadcast(msgs, skip=setter)
+            echoes = server.take_param_echoes()
+            if echoes:  # an accepted PARAM_SET: the other ground stations hear it too
+                gcs.broadcast(echoes, skip=ep)
         if now >= next_tick:
             next_tick = now + TICK_PERIOD_S
             vehicle.sim_alive = sim.alive(now, SIM_ALIVE_TIMEOUT_S)

@@ -121,7 +121,9 @@ def offline_vehicle(scn: Scenario, model: VehicleModel, ideal: bool,
 
 
 def _esc(sim: Simulator, consumed_mah: np.ndarray) -> EscSample:
-    """The ESC telemetry of this frame, with each ESC's charge counter (the sitl's)."""
+    """The ESC telemetry of this frame, with each ESC's charge counter (the sitl's count,
+    unrounded: the wire carries whole mAh, so a BATT_*_MAH threshold may trip a frame
+    apart on the two paths)."""
     return EscSample(float(sim.voltage_v[0]), sim.current_a[0].copy(), sim.rpm[0].copy(),
                      consumed_mah.copy())
 

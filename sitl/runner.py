@@ -424,7 +424,8 @@ class SitlRunner:
         if free_run:
             return True
         m = msgs[-1]
-        self.answer_lag_ms.append((self.sim.t_s - m.time_usec * 1e-6) * 1e3)
+        if self.first_actuator_t_s is not None:  # the first answer waits on start-up
+            self._record_answer_lag(msgs)
         self._cast_off(any(x.armed for x in msgs))
         if self.first_actuator_t_s is None:
             self._on_first_command(m.pwm_us)
@@ -434,6 +435,18 @@ class SitlRunner:
             self._esc_timed_out = False
             self._event("esc_refreshed", f"PWM refreshed: {_pwm_text(self.pwm)}")
         return True
+
+    def _record_answer_lag(self, msgs: list) -> None:
+        """How far sim time has run past the frame each answer is for [ms sim]: every
+        answer of a batch (after a stall the backlog arrives together and the oldest is
+        the news). An answer for a frame not sent yet is not ours: counted stale."""
+        t_s = self.sim.t_s
+        for m in msgs:
+            lag_s = t_s - m.time_usec * 1e-6
+            if lag_s < -1e-9:
+                self.link.counters.stale += 1
+            else:
+                self.answer_lag_ms.append(max(lag_s, 0.0) * 1e3)
 
     # ---- summary -------------------------------------------------------------------
     def summary(self) -> dict:

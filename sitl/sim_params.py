@@ -54,6 +54,8 @@ class SimParams:
         self._initial_soc = float(sim.supply[0, Supply.SOC])
         self._capacity0_ah = sim.capacity_ah
         self._gust: Disturbance | None = None
+        #: the flows the run started with: their slow variation outlives any new mean
+        self._wind0, self._current0 = sim.environment.wind, sim.environment.current
 
     # ---- reading ---------------------------------------------------------------------
     @property
@@ -96,10 +98,10 @@ class SimParams:
         env = sim.environment
         if name in ("SIM_WIND_SPD", "SIM_WIND_DIR"):
             sim.environment = dataclasses.replace(env, wind=_mean_moved(
-                env.wind, v["SIM_WIND_SPD"], toward_ccw_east_deg(v["SIM_WIND_DIR"])))
+                self._wind0, v["SIM_WIND_SPD"], toward_ccw_east_deg(v["SIM_WIND_DIR"])))
         elif name in ("SIM_TIDE_SPEED", "SIM_TIDE_DIR"):
             sim.environment = dataclasses.replace(env, current=_mean_moved(
-                env.current, v["SIM_TIDE_SPEED"], toward_ccw_east_deg(v["SIM_TIDE_DIR"])))
+                self._current0, v["SIM_TIDE_SPEED"], toward_ccw_east_deg(v["SIM_TIDE_DIR"])))
         elif name == "SIM_WIND_TURB":
             turb = v[name]
             self._gust = None if turb == 0.0 else Disturbance(
@@ -143,12 +145,14 @@ class SimParams:
                 sim.set_fault(k, "ok")
 
 
-def _mean_moved(flow: Flow, speed_mps: float, direction_deg: float) -> Flow:
-    """The flow with a new mean speed [m/s] and direction [deg CCW from east, toward]: the
-    slow variation the options gave (amplitudes, period) is kept, its speed swing capped
-    at the new mean so the speed never goes negative."""
-    return dataclasses.replace(flow, speed_mps=speed_mps, direction_deg=direction_deg,
-                               speed_amplitude_mps=min(flow.speed_amplitude_mps, speed_mps))
+def _mean_moved(flow0: Flow, speed_mps: float, direction_deg: float) -> Flow:
+    """The run's starting flow with a new mean speed [m/s] and direction [deg CCW from
+    east, toward]: its slow variation (amplitudes, period) is kept, the speed swing capped
+    at the new mean so the speed never goes negative (a later, larger mean gets the whole
+    swing back). roboboat-sitl's --wind/--current give constant flows; a varying one comes
+    from an Environment built in process (tests, scripts)."""
+    return dataclasses.replace(flow0, speed_mps=speed_mps, direction_deg=direction_deg,
+                               speed_amplitude_mps=min(flow0.speed_amplitude_mps, speed_mps))
 
 
 def _fixed_supply(sim: Simulator) -> float | None:

@@ -35,8 +35,10 @@ NAN = float("nan")
 class Stack:
     """roboboat-autopilot (+ optionally roboboat-sitl --lockstep) on free ports."""
 
-    def __init__(self, tmp: Path, sitl_args: list[str] | None = None, with_sitl: bool = True):
+    def __init__(self, tmp: Path, sitl_args: list[str] | None = None, with_sitl: bool = True,
+                 udp_out: int | None = None):
         self.tmp = tmp
+        self.udp_out = udp_out  # a UDP ground station's port (--out), else --no-udp-out
         self.sim_port = free_port()
         self.tcp_port = free_port("tcp")
         self.procs: list[subprocess.Popen] = []
@@ -53,7 +55,8 @@ class Stack:
                 cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         ap = subprocess.Popen(
             [sys.executable, "-m", "autopilot.cli", "--sim-port", str(self.sim_port),
-             "--tcp-port", str(self.tcp_port), "--no-udp-out",
+             "--tcp-port", str(self.tcp_port),
+             *(["--out", f"udp:127.0.0.1:{self.udp_out}"] if self.udp_out else ["--no-udp-out"]),
              "--params-file", str(self.tmp / "params.toml"), "--log-dir", str(self.tmp / "ap")],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         self.procs.append(ap)
@@ -352,25 +355,41 @@ def _param_values(conn, name: str) -> list[float]:
 
 
 def test_an_accepted_param_set_reaches_every_ground_station_once(tmp_path):
-    """Two ground stations on TCP: the one that sets a parameter gets one PARAM_VALUE, the
-    other gets the same value unasked (ArduPilot's notify goes to every active channel);
-    a refused set is answered to the setter only, with the old value."""
-    with Stack(tmp_path, with_sitl=False) as st:
+    """Ground stations on TCP, at the UDP --out address, and on UDP from another address:
+    whoever sets a parameter gets one PARAM_VALUE, every other ground station gets the
+    same value unasked (ArduPilot's notify goes to every active channel); a refused set
+    is answered to the setter only, with the old value."""
+    out_port = free_port()
+    with Stack(tmp_path, with_sitl=False, udp_out=out_port) as st:
         other = mavutil.mavlink_connection(f"tcp:127.0.0.1:{st.tcp_port}", source_system=254)
+        at_out = mavutil.mavlink_connection(f"udpin:127.0.0.1:{out_port}", source_system=253)
         try:
             assert other.wait_heartbeat(timeout=10) is not None
-            time.sleep(0.3)
-            _param_values(st.conn, "WP_SPEED"), _param_values(other, "WP_SPEED")
+            assert at_out.wait_heartbeat(timeout=10) is not None  # learns the vehicle's port
+            # a fourth, writing to the vehicle's --out socket from another address
+            vehicle_port = next(iter(at_out.clients))[1]  # where its datagrams come from
+            side = mavutil.mavlink_connection(f"udpout:127.0.0.1:{vehicle_port}",
+                                              source_system=252)
+            stations = (st.conn, other, at_out, side)
+
+            def values(name: str) -> list[list[float]]:
+                time.sleep(1.0)
+                return [_param_values(c, name) for c in stations]
+
+            values("WP_SPEED")  # drain
             st.conn.mav.param_set_send(1, 1, b"WP_SPEED", 1.5, M.MAV_PARAM_TYPE_REAL32)
-            time.sleep(1.0)
-            assert _param_values(st.conn, "WP_SPEED") == [pytest.approx(1.5)]
-            assert _param_values(other, "WP_SPEED") == [pytest.approx(1.5)]
+            # the side station hears only answers to itself (it is not an --out)
+            assert values("WP_SPEED") == [[pytest.approx(1.5)]] * 3 + [[]]
+            at_out.mav.param_set_send(1, 1, b"WP_SPEED", 2.0, M.MAV_PARAM_TYPE_REAL32)
+            assert values("WP_SPEED") == [[pytest.approx(2.0)]] * 3 + [[]]
+            side.mav.param_set_send(1, 1, b"WP_SPEED", 2.5, M.MAV_PARAM_TYPE_REAL32)
+            assert values("WP_SPEED") == [[pytest.approx(2.5)]] * 4  # --out still told
             st.conn.mav.param_set_send(1, 1, b"WP_SPEED", -3.0, M.MAV_PARAM_TYPE_REAL32)
-            time.sleep(1.0)
-            assert _param_values(st.conn, "WP_SPEED") == [pytest.approx(1.5)]  # refused
-            assert _param_values(other, "WP_SPEED") == []
+            assert values("WP_SPEED") == [[pytest.approx(2.5)], [], [], []]  # refused
+            side.close()
         finally:
             other.close()
+            at_out.close()
 
 
 def test_dead_thruster_detected_from_esc_telemetry_and_mission_still_completes(tmp_path):

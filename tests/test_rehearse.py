@@ -116,7 +116,7 @@ def test_ground_station_mission_files_rehearse_to_completion_in_wind_and_current
     path = Path(__file__).resolve().parents[1] / "missions" / "examples" / name
     res = rehearse(path, tmp_path / "out", figures=False, sensors=sensors,
                    extra_sitl_args=["--current", "0.2,45", "--wind", "3,30",
-                                    "--disturbance", "15", "--profile", "realistic"])
+                                    "--disturbance", "15"])
     assert res.monitor.completed
     assert res.monitor.reached == [2, 3, 4, 5]  # every navigation item, in order
     m = res.metrics
@@ -127,7 +127,7 @@ def test_ground_station_mission_files_rehearse_to_completion_in_wind_and_current
         assert m["e_xy_m"]["mean"] < m["gps_budget_r95_m"]
         assert m["estimate_error_m"]["p95"] < m["gps_budget_r95_m"]
     assert m["sim_time_s"] > 80.0  # 80 m at 0.8 m/s with stops at the corners
-    assert m["vessel_profile"] == "realistic"  # --profile given to the sitl wins
+    assert m["vessel_profile"] == "realistic"  # a waypoint file: the default hull
     assert (tmp_path / "out" / "metrics.json").exists()
 
 

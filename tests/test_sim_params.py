@@ -120,6 +120,8 @@ def test_a_new_mean_wind_or_tide_keeps_the_slow_variation_the_options_gave():
     assert (wind.speed_mps, wind.speed_amplitude_mps, wind.direction_amplitude_deg,
             wind.period_s) == (6.0, 1.0, 20.0, 300.0)
     assert (tide.speed_mps, tide.speed_amplitude_mps, tide.period_s) == (0.5, 0.5, 300.0)
+    p.set("SIM_TIDE_SPEED", 2.0)  # the swing the run started with comes back
+    assert sim.environment.current.speed_amplitude_mps == 1.0
     # a quarter period in: the speed at its crest, the direction swung by its amplitude
     vx, vy = wind.velocity(75.0)
     assert math.hypot(vx, vy) == pytest.approx(7.0)

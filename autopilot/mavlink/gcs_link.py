@@ -224,10 +224,10 @@ class GcsLink:
         for msg in msgs:
             self._write(ep, msg.pack(self.packer))
 
-    def broadcast(self, msgs: list, skip: object = None) -> None:
-        """To every --out and TCP client; `skip`: not to the links with these streams (the
-        link a reply already went to)."""
-        targets = [ep for ep in self._udp + self._tcp if skip is None or ep.streams is not skip]
+    def broadcast(self, msgs: list, skip: Endpoint | None = None) -> None:
+        """To every --out and TCP client; `skip`: not to that endpoint (the sender a reply
+        already went to)."""
+        targets = [ep for ep in self._udp + self._tcp if ep is not skip]
         for msg in msgs:
             data = msg.pack(self.packer)
             for ep in targets:

@@ -62,7 +62,7 @@ class ParamProtocol:
         self._lists: dict[object, tuple[int, float]] = {}
         self._answering: str | None = None
         self._changed: list[str] = []
-        self._echoes: list[tuple[object, str]] = []  # (the setting link, name)
+        self._echoes: list[str] = []  # names set by the message being handled
         store.add_listener(self._on_change)
 
     @property
@@ -95,12 +95,13 @@ class ParamProtocol:
             return self._stream_chunk(link, now)
         if kind == "PARAM_REQUEST_READ":
             return self._handle_read(msg)
-        return self._handle_set(msg, link)
+        return self._handle_set(msg)
 
-    def take_echoes(self) -> list[tuple[object, Any]]:
-        """(setting link, PARAM_VALUE) of each PARAM_SET accepted since the last call: for
-        every link but the setting one, which had its answer from `handle`."""
-        out = [(link, self.param_value_msg(name)) for link, name in self._echoes]
+    def take_echoes(self) -> list[Any]:
+        """PARAM_VALUE of each PARAM_SET accepted since the last call, for every ground
+        station but the setter, which had its answer from `handle` (the caller takes them
+        after each message, so it knows the setter)."""
+        out = [self.param_value_msg(name) for name in self._echoes]
         self._echoes.clear()
         return out
 
@@ -145,7 +146,7 @@ class ParamProtocol:
             return statustext_msgs(mavlink.MAV_SEVERITY_WARNING, f"Unknown param {name}")
         return [self.param_value_msg(name)]
 
-    def _handle_set(self, msg: Any, link: object) -> list[Any]:
+    def _handle_set(self, msg: Any) -> list[Any]:
         name = _decode_param_id(msg.param_id)
         if name not in self.store:
             return statustext_msgs(mavlink.MAV_SEVERITY_WARNING, f"Unknown param {name}")
@@ -158,7 +159,7 @@ class ParamProtocol:
             text = f"{name} {float(msg.param_value):g} refused: range {spec.range_text()}"
             out += statustext_msgs(mavlink.MAV_SEVERITY_WARNING, text)
         else:
-            self._echoes.append((link, name))
+            self._echoes.append(name)
         finally:
             self._answering = None
         # Always answered with the current value: the new one, or the old one if refused.

@@ -204,10 +204,10 @@ class VehicleServer:
             return self.ftp.handle(msg, now_s)
         return []
 
-    def take_param_echoes(self) -> list[tuple[StreamScheduler, list]]:
-        """(setting link's StreamScheduler, [PARAM_VALUE]) of each accepted PARAM_SET, for
-        every other link (ParamProtocol.take_echoes)."""
-        return [(link, [msg]) for link, msg in self.param_proto.take_echoes()]
+    def take_param_echoes(self) -> list:
+        """PARAM_VALUE of the PARAM_SET just handled, if accepted, for every ground
+        station but its sender (ParamProtocol.take_echoes)."""
+        return self.param_proto.take_echoes()
 
     def tick_clock(self, now_s: float) -> None:
         self._now_wall_s = now_s
