@@ -67,13 +67,22 @@ class Mission:
         return self.trajectory.duration_s if self.trajectory is not None else None
 
 
+#: Ground-station waypoint files (QGC's JSON plan, the WPL text Mission Planner also saves
+#: as .txt), told apart by content (gcs_scripts.mission_files).
+WAYPOINT_SUFFIXES = (".plan", ".waypoints", ".txt")
+
+
 def load_mission(path: Path | str) -> Mission:
     """Classify and validate MISSION before any process starts; errors name the file
     and the field (ValueError, ScenarioError)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such mission file")
-    if path.suffix.lower() != ".toml":
+    suffix = path.suffix.lower()
+    if suffix not in (".toml", *WAYPOINT_SUFFIXES):
+        raise ValueError(f"{path}: not a mission file: expected a QGC .plan, a WPL "
+                         ".waypoints (or .txt), or a track or scenario .toml")
+    if suffix != ".toml":
         read_mission_file(path)
         return Mission(path, "waypoints", path.stem)
     doc = read_toml(path)

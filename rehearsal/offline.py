@@ -35,6 +35,8 @@ from autopilot.planning.feasibility import Feasibility, check_reference
 from autopilot.planning.retiming import RetimedResult, retime
 from autopilot.vehicle.events import StatusText
 from autopilot.vehicle.vehicle import Vehicle
+from datafile.toml_fields import DataFileError, read_toml
+from gcs_scripts.track_files import is_scenario_table
 from links.gcs import Mode
 from links.sim import N_THRUSTERS
 from rehearsal.metrics import compute_metrics, navigation_metrics
@@ -296,6 +298,27 @@ def _seconds(text: str) -> float:
     return value
 
 
+def _not_a_scenario(path: str) -> str | None:
+    """The message for a track file given where a scenario is needed, else None."""
+    try:
+        doc = read_toml(Path(path))
+    except DataFileError:
+        return None
+    if is_scenario_table(doc) or "shape" not in doc:
+        return None
+    return (f"{path}: a track file, not a scenario: roboboat-offline flies thesis "
+            "scenarios (a scenario names its track); fly a track file with "
+            "roboboat-rehearse")
+
+
+def _positive_seconds(text: str) -> float:
+    """argparse type: a finite number of seconds > 0."""
+    value = _seconds(text)
+    if value == 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be > 0")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="roboboat-offline", description=__doc__.splitlines()[0])
     ap.add_argument("scenario", help="scenario TOML (e.g. missions/thesis/sim1.toml)")
@@ -305,7 +328,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=None, help="disturbance seed (default: file)")
     ap.add_argument("--profile", default="thesis", choices=("thesis", "realistic"),
                     help="vessel profile (default thesis)")
-    ap.add_argument("--duration", type=float, default=None, help="stop early [s]")
+    ap.add_argument("--duration", type=_positive_seconds, default=None,
+                    help="stop early, after S > 0 seconds", metavar="S")
     ap.add_argument("--hold", type=_seconds, default=0.0, metavar="S",
                     help="run S seconds past the reference's end, holding its end point")
     ap.add_argument("--no-figures", action="store_true")
@@ -320,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scn = load_scenario(args.scenario)
     except ScenarioError as exc:
-        print(f"roboboat-offline: {exc}", file=sys.stderr)
+        print(f"roboboat-offline: {_not_a_scenario(args.scenario) or exc}", file=sys.stderr)
         return 2
     try:
         sensors = (load_sensor_profile(args.sensors, CONTROL_HZ) if args.sensors is not None

@@ -214,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.duration is not None and not args.duration > 0:
         ap.error(f"--duration {args.duration}: must be > 0")
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        ap.error(f"--timeout {args.timeout}: must be > 0 s of wall clock")
     if not (math.isfinite(args.speed) and args.speed > 0):
         ap.error(f"--speed {args.speed}: must be > 0")
     if args.instance is not None and not 0 <= args.instance <= MAX_INSTANCE:

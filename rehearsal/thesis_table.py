@@ -17,7 +17,7 @@ from pathlib import Path
 
 from autopilot.core.vehicle_model import load_vehicle_model
 from rehearsal.offline import feasibility_of, planning_voltage, run_offline, write_outputs
-from rehearsal.scenario import load_scenario
+from rehearsal.scenario import ScenarioError, load_scenario
 
 SIMS = tuple(range(1, 10))
 
@@ -83,21 +83,40 @@ def _retimed_cell(m: dict | None) -> str:
             f"({r['duration_s']:.1f} s, +{r['duration_increase_pct']:.1f} %)")
 
 
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="roboboat-thesis-table",
                                  description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="runs/thesis")
+    ap.add_argument("--out", default="runs/thesis",
+                    help="folder of table.md, all_metrics.json and one report folder per "
+                         "run (default runs/thesis)")
     ap.add_argument("--dir", default=None, help="folder of sim1.toml ... sim9.toml")
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--jobs", type=_positive_int, default=2,
+                    help="runs at once, one process each (default 2)")
     ap.add_argument("--no-figures", action="store_true")
-    ap.add_argument("--real-only", action="store_true")
+    ap.add_argument("--real-only", action="store_true",
+                    help="only the T200 rows (no ideal-actuator runs)")
     args = ap.parse_args(argv)
     folder = Path(args.dir) if args.dir else default_thesis_dir()
     kinds = ("t200",) if args.real_only else ("ideal", "t200")
     jobs = [(str(folder / f"sim{s}.toml"), kind, args.out, not args.no_figures)
             for s in SIMS for kind in kinds]
-    jobs += [(str(folder / f"sim{s}.toml"), "retimed", args.out, not args.no_figures)
-             for s in SIMS if _infeasible(folder / f"sim{s}.toml")]
+    try:  # every scenario read before any run starts: a bad folder fails at once
+        jobs += [(str(folder / f"sim{s}.toml"), "retimed", args.out, not args.no_figures)
+                 for s in SIMS if _infeasible(folder / f"sim{s}.toml")]
+    except ScenarioError as exc:
+        print(f"roboboat-thesis-table: {exc}", file=sys.stderr)
+        return 2
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         rows = list(pool.map(_one, jobs))
     table = format_table(rows)
