@@ -30,7 +30,7 @@ MAX_PORT = 65535  # UDP and TCP ports are 16-bit
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="roboboat-autopilot", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="roboboat-autopilot", description=__doc__.split("\n\n")[0])
     a = ap.add_argument
     a("--instance", type=int, default=0, metavar="N",
       help=f"boat N on this machine: ports + 10 N, system id 1 + N (0..{gcs_link.MAX_INSTANCE})")

@@ -38,7 +38,7 @@ def cold_start_s(workdir: Path) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=30.0, help="sim seconds of sim 3")
     ap.add_argument("--repeats", type=int, default=3, help="cold starts to time")
     args = ap.parse_args(argv)

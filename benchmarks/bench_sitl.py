@@ -135,7 +135,7 @@ def realtime(wall_s: float) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sim-seconds", type=float, default=60.0)
     ap.add_argument("--realtime-seconds", type=float, default=10.0)
     a = ap.parse_args()

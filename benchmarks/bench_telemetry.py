@@ -102,7 +102,7 @@ def edge_cost_us() -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=20.0, help="sim seconds of sim 3")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)

@@ -13,7 +13,7 @@ from gcs_scripts.connection import Link, add_connection_args, run_on_vehicle
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="arm", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="arm", description=__doc__.split("\n\n")[0])
     ap.add_argument("--disarm", action="store_true", help="disarm instead")
     ap.add_argument("--force", action="store_true", help="skip pre-arm checks (21196)")
     add_connection_args(ap)

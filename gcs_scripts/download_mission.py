@@ -16,7 +16,7 @@ from gcs_scripts.mission_transfer import download_items
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="download_mission", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="download_mission", description=__doc__.split("\n\n")[0])
     ap.add_argument("out", help="output file: .plan (QGroundControl) or .waypoints/.txt")
     add_connection_args(ap)
     args = ap.parse_args(argv)

@@ -121,7 +121,7 @@ def _urls(args: argparse.Namespace) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="fleet", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="fleet", description=__doc__.split("\n\n")[0])
     ap.add_argument("--instances", type=_instances, default=None, metavar="N,...",
                     help="boats by instance number (TCP 5760 + 10 N); default 0")
     ap.add_argument("--connect", action="append", metavar="URL",

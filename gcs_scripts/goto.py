@@ -32,7 +32,7 @@ def target(link: Link, args: argparse.Namespace) -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="goto", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="goto", description=__doc__.split("\n\n")[0])
     ap.add_argument("lat", type=float, nargs="?", help="latitude [deg]")
     ap.add_argument("lon", type=float, nargs="?", help="longitude [deg]")
     ap.add_argument("--from-home", type=float, nargs=2, metavar=("EAST", "NORTH"),

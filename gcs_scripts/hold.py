@@ -16,7 +16,7 @@ from gcs_scripts.connection import Link, M, add_connection_args, run_on_vehicle
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hold", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="hold", description=__doc__.split("\n\n")[0])
     ap.add_argument("--continue", dest="resume", action="store_true",
                     help="DO_PAUSE_CONTINUE 1 instead of mode HOLD")
     add_connection_args(ap)

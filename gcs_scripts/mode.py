@@ -13,7 +13,7 @@ from gcs_scripts.connection import add_connection_args, run_on_vehicle
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="mode", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="mode", description=__doc__.split("\n\n")[0])
     ap.add_argument("mode", help="mode name (MANUAL, AUTO, ...) or custom mode number")
     add_connection_args(ap)
     args = ap.parse_args(argv)

@@ -125,7 +125,7 @@ def monitor(link: Link, timeout_s: float, *, progress: bool = True,
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="monitor", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="monitor", description=__doc__.split("\n\n")[0])
     ap.add_argument("--timeout", type=float, default=3600.0,
                     help="give up after this many wall seconds (default 3600)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")

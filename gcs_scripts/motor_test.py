@@ -17,7 +17,7 @@ from gcs_scripts.connection import Link, M, add_connection_args, run_on_vehicle
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="motor_test", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="motor_test", description=__doc__.split("\n\n")[0])
     ap.add_argument("thruster", type=int, choices=(1, 2, 3, 4), help="thruster 1..4")
     how = ap.add_mutually_exclusive_group()
     how.add_argument("--pwm", type=float, help="pulse [us], 1100..1900")

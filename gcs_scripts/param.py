@@ -198,7 +198,7 @@ def load_params(link: Link, path: Path | str) -> LoadReport:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="param", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="param", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="action", required=True)
     g = sub.add_parser("get", help="read one parameter")
     g.add_argument("name")

@@ -14,7 +14,7 @@ from gcs_scripts.connection import Link, add_connection_args, run_on_vehicle
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="rtl", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="rtl", description=__doc__.split("\n\n")[0])
     ap.add_argument("--smart", action="store_true", help="SMART_RTL instead of RTL")
     ap.add_argument("--wait", type=float, default=0.0, metavar="S",
                     help="wait up to S seconds for the arrival")

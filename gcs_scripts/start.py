@@ -13,7 +13,7 @@ from gcs_scripts.connection import Link, add_connection_args, run_on_vehicle
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="start", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="start", description=__doc__.split("\n\n")[0])
     ap.add_argument("--auto", action="store_true", help="set mode AUTO first")
     ap.add_argument("--arm", action="store_true", help="arm first (after --auto)")
     add_connection_args(ap)

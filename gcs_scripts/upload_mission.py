@@ -32,7 +32,7 @@ def upload_file(link: Link, path: Path | str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="upload_mission", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="upload_mission", description=__doc__.split("\n\n")[0])
     ap.add_argument("file", help=".plan, .waypoints/.txt (QGC WPL 110), or track .toml")
     add_connection_args(ap)
     args = ap.parse_args(argv)

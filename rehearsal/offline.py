@@ -1,4 +1,4 @@
-"""`roboboat-offline`: close the loop in one process, no MAVLink (issue: autopilot core).
+"""`roboboat-offline`: close the loop in one process, no MAVLink.
 
 The simulator (200 Hz RK4, T200 ESCs or ideal thrusters) and the autopilot's tracking
 loop (100 Hz) run in lockstep in this process. By default the controller is fed the
@@ -320,7 +320,7 @@ def _positive_seconds(text: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="roboboat-offline", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="roboboat-offline", description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario", help="scenario TOML (e.g. missions/thesis/sim1.toml)")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--ideal-actuators", action="store_true",

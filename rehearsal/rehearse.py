@@ -185,7 +185,7 @@ def _raise_interrupt(_signum: int, _frame: object) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="roboboat-rehearse", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="roboboat-rehearse", description=__doc__.split("\n\n")[0])
     ap.add_argument("mission", help=".plan, .waypoints, track .toml or thesis scenario .toml")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--realtime", action="store_true", help="real time instead of lockstep")

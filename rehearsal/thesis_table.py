@@ -96,7 +96,7 @@ def _positive_int(text: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="roboboat-thesis-table",
-                                 description=__doc__.splitlines()[0])
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="runs/thesis",
                     help="folder of table.md, all_metrics.json and one report folder per "
                          "run (default runs/thesis)")

@@ -39,7 +39,7 @@ def check(profile: str, m: dict, truth: dict) -> tuple[bool, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("sims", nargs="*", default=SIMS)
     ap.add_argument("--out", default=str(REPO / "runs" / "navigation"))
     ap.add_argument("--duration", type=float, default=None, help="shorten every run [s]")

@@ -26,7 +26,7 @@ def close(a: float, b: float, rel: float, floor: float) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("sims", nargs="*", default=[f"sim{k}" for k in range(1, 10)])
     ap.add_argument("--out", default=str(REPO / "runs" / "rehearse"))
     ap.add_argument("--duration", type=float, default=None, help="shorten every run [s]")

@@ -27,7 +27,7 @@ from telemetry.options import add_options as add_telemetry_options
 def build_parser() -> argparse.ArgumentParser:
     """The command line; its defaults are `SitlOptions`'s."""
     d = SitlOptions()
-    ap = argparse.ArgumentParser(prog="roboboat-sitl", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="roboboat-sitl", description=__doc__.split("\n\n")[0])
     a = ap.add_argument
     a("--lockstep", action="store_true",
       help="advance one frame per HIL_ACTUATOR_CONTROLS (deterministic, as fast as possible)")

@@ -97,7 +97,7 @@ class FtpStub(VehicleStub):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--root", required=True)
     ap.add_argument("--sysid", type=int, default=1)
     args = ap.parse_args()

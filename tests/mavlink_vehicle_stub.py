@@ -142,7 +142,7 @@ class VehicleStub:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--params-file", required=True)
     ap.add_argument("--home", default="47.3977419,8.5455938,488.0", help="lat,lon,alt_m")
     ap.add_argument("--sysid", type=int, default=1)

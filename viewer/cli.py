@@ -29,7 +29,7 @@ POLL_S = 0.1
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="roboboat-view", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="roboboat-view", description=__doc__.split("\n\n")[0])
     a = ap.add_argument
     a("--instance", type=int, default=0, metavar="N",
       help="connect to instance N: tcp/127.0.0.1:7447 + 10 N (default 0)")
