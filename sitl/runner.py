@@ -93,6 +93,7 @@ class SitlRunner:
         self.sim = Simulator(load_vessel(opt.vessel, profile=opt.profile), opt.environment,
                              seeds=opt.seed, dt_s=1.0 / opt.physics_hz,
                              fixed_voltage_v=opt.supply_v)
+        _compile_step(self.sim, opt)
         if opt.start is not None:  # as rehearsal/offline.py's initial pose
             x0, y0, psi0, u0, v0, r0 = opt.start
             X = self.sim.X
@@ -471,6 +472,15 @@ class SitlRunner:
                 seed=self.opt.seed,
                 faults=[(f.thruster, f.mode, f.value, f.at_s) for f in self.opt.faults]),
         }
+
+
+def _compile_step(sim: Simulator, opt: SitlOptions) -> None:
+    """Step a scratch copy of the boat once before any frame goes out: on a cold numba
+    cache (a fresh install) the first step compiles for ~3.5 s, which mid-run looks like
+    a dead simulator to the autopilot (its sim link failsafe) and stalls real time."""
+    scratch = Simulator(sim.vessel, opt.environment, seeds=opt.seed, dt_s=sim.dt_s,
+                        fixed_voltage_v=opt.supply_v)
+    scratch.step(np.full(N_THRUSTERS, NEUTRAL_PWM_US), opt.physics_hz // opt.frame_hz)
 
 
 def _spread(samples_ms: array) -> dict:

@@ -53,14 +53,15 @@ def free_udp_port() -> int:
 class SitlProcess:
     """`python -m sitl.cli` with its stderr lines timestamped on arrival (wall clock)."""
 
-    def __init__(self, *args: str, log_dir: Path | None = None) -> None:
+    def __init__(self, *args: str, log_dir: Path | None = None,
+                 env: dict[str, str] | None = None) -> None:
         self.port = free_udp_port()
         cmd = [sys.executable, "-m", "sitl.cli", "--sim-port", str(self.port), *args]
         if log_dir is not None:
             cmd += ["--log-dir", str(log_dir)]
         self.log_dir = log_dir
         self.proc = subprocess.Popen(cmd, cwd=REPO, stderr=subprocess.PIPE, text=True,
-                                     env=os.environ | {"PYTHONUNBUFFERED": "1"})
+                                     env=os.environ | {"PYTHONUNBUFFERED": "1"} | (env or {}))
         self.lines: list[tuple[float, str]] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -156,6 +157,24 @@ def lockstep_runs(tmp_path_factory):
         sitl.stop()
         out[name] = (d, frames)
     return out
+
+
+@pytest.mark.process
+def test_a_cold_numba_cache_compiles_before_the_first_frame_not_after_it(tmp_path):
+    """A fresh install has no compiled kernels: the sitl steps a scratch boat before any
+    frame goes out, so the run itself never stalls (a ~3.5 s first step looked like a dead
+    simulator to the autopilot's sim link failsafe)."""
+    sitl = SitlProcess("--lockstep", "--status-interval", "0",
+                       env={"NUMBA_CACHE_DIR": str(tmp_path / "numba")})
+    try:
+        peer, first = connect(sitl)
+        t0 = time.perf_counter()
+        frames = drive(peer, first, 5)
+        assert time.perf_counter() - t0 < 1.0  # five lockstep frames, nothing to compile
+        assert [f.time_usec for f in frames] == [k * 10_000 for k in range(6)]
+        assert any((tmp_path / "numba").rglob("*.nbi"))  # it did compile, into the cache
+    finally:
+        sitl.stop()
 
 
 @pytest.mark.process
