@@ -63,16 +63,21 @@ def format_table(rows: list[dict]) -> str:
         feas = real["feasibility"]["peak_envelope_fraction"]
         verdict = ("better" if real["e_xy_m"]["mean"] <= th["mean_e_xy_m"] else
                    "worse" + (" (infeasible ref.)" if feas > 1.0 else ""))
-        iv = (f"{ideal['e_xy_m']['mean']:.3f} / {ideal['e_xy_m']['max']:.3f} | "
-              f"{ideal['e_psi_deg']['mean']:.2f}") if ideal else "– | –"
+        iv = f"{_errors(ideal)} | {ideal['e_psi_deg']['mean']:.2f}" if ideal else "– | –"
         out.append(
             f"| {s} | {th['mean_e_xy_m']:.3f} / {th['max_e_xy_m']:.3f} | "
-            f"{th['mean_abs_e_psi_deg']:.2f} | {iv} | "
-            f"{real['e_xy_m']['mean']:.3f} / {real['e_xy_m']['max']:.3f} | "
+            f"{th['mean_abs_e_psi_deg']:.2f} | {iv} | {_errors(real)} | "
             f"{real['e_psi_deg']['mean']:.2f} | {verdict} | {feas * 100:.0f} % | "
             f"{real['thrust_saturated_fraction'] * 100:.1f} % | "
             f"{_retimed_cell(retimed.get(name))} |")
     return "\n".join(out) + "\n"
+
+
+def _errors(m: dict) -> str:
+    """mean / max e_xy [m]; a run that capsized says so, its numbers cover only the time
+    before it."""
+    text = f"{m['e_xy_m']['mean']:.3f} / {m['e_xy_m']['max']:.3f}"
+    return text + (f" (capsized at {m['sim_time_s']:.1f} s)" if m.get("capsized") else "")
 
 
 def _retimed_cell(m: dict | None) -> str:

@@ -305,3 +305,18 @@ def test_the_offline_battery_drains_as_the_sitls_does():
     assert pack_mah > 5.0  # 20 s at tens of amps
     assert bat.consumed_mah == pytest.approx(pack_mah, rel=1e-9)
     assert bat.remaining_pct < 100
+
+
+def test_the_thesis_table_says_when_a_run_capsized():
+    """A capsized run's errors cover only the time before it: the table says so."""
+    def metrics(capsized: bool) -> dict:
+        return {"e_xy_m": {"mean": 0.007, "max": 0.058}, "e_psi_deg": {"mean": 8.35},
+                "feasibility": {"peak_envelope_fraction": 3.03},
+                "thrust_saturated_fraction": 0.249, "capsized": capsized,
+                "sim_time_s": 62.1 if capsized else 70.0}
+    thesis = {"mean_e_xy_m": 0.030, "max_e_xy_m": 0.054, "mean_abs_e_psi_deg": 1.21}
+    rows = [{"sim": "sim2", "ideal": True, "metrics": metrics(True), "thesis": thesis},
+            {"sim": "sim2", "ideal": False, "metrics": metrics(False), "thesis": thesis}]
+    row = format_table(rows).splitlines()[2].split(" | ")
+    assert row[3] == "0.007 / 0.058 (capsized at 62.1 s)"  # the ideal run
+    assert row[5] == "0.007 / 0.058"  # the T200 run, upright
