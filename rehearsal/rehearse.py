@@ -154,7 +154,7 @@ def rehearse(mission_path: Path | str, out: Path | str, *, realtime: bool = Fals
                             log_dir / "autopilot" / "control.csv", plan_s,
                             log_dir / "autopilot" / "nav.csv")
         statustext = read_statustext(log_dir / "autopilot" / "statustext.csv")
-        feasibility = feasibility_for(mission.scenario) if mission.scenario else None
+        feasibility = feasibility_for(mission)
         metrics = rehearsal_metrics(mission, runlog, seed=seed, wall_s=wall, log_dir=log_dir,
                                     feasibility=feasibility, realtime=realtime, speed=speed,
                                     exit_codes=exit_codes, flight=mon,

@@ -174,7 +174,14 @@ def test_bare_track_file_in_real_time_at_speed_2_with_figures(tmp_path):
     lag = m["rehearsal"]["answer_lag"]
     assert lag == summary["answer_lag"] and lag["count"] > 500  # 1000 frames, drained in batches
     assert 0.0 <= lag["p50_ms"] <= lag["p99_ms"] <= lag["max_ms"]
-    assert "of sim time after their frame" in (tmp_path / "rt" / "report.md").read_text()
+    report = (tmp_path / "rt" / "report.md").read_text()
+    assert "of sim time after their frame" in report
     assert m["e_xy_m"]["max"] < 0.10
+    # a bare track is judged against the envelope too: sim 8's fixed heading crabs the
+    # boat sideways at up to 1.06 m/s in the track's last seconds
+    f = m["feasibility"]
+    assert f["peak_envelope_fraction"] > 1.0 and f["spans_over_100pct_s"][-1][1] == \
+        pytest.approx(60.0, abs=0.1)
+    assert "Not everywhere: from" in report
     assert res.exit_codes == {"roboboat-sitl": 0, "roboboat-autopilot": 0}
     assert_figures(tmp_path / "rt")
