@@ -124,10 +124,10 @@ def sitl_args(mission: Mission, seed: int, duration_s: float | None,
               realtime: bool = False, sensors: str | None = None) -> list[str]:
     """The sitl's options for MISSION: profile, seed, environment, faults, start pose.
 
-    A thesis scenario flies the thesis's hull (profile `thesis`, no roll/pitch damping:
-    the reproduction); a track or waypoint file flies the vessel file's default
-    (`realistic`), as `roboboat-sitl` alone does: on the undamped hull the T200s' small
-    thrust ripple rings roll up until it capsizes (docs/rehearsal.md#split).
+    A scenario flies its [vessel] profile, by default the thesis's hull (`thesis`, no
+    roll/pitch damping: the reproduction); a track or waypoint file flies the vessel
+    file's default (`realistic`), as `roboboat-sitl` alone does: on the undamped hull the
+    T200s' small thrust ripple rings roll up until it capsizes (docs/rehearsal.md#split).
 
     Lockstep: sim time waits at 0 until armed, so the boat starts as the offline runner's
     does (on the reference, moving with it, thrusters pre-spun) and the sitl stops itself
@@ -135,8 +135,8 @@ def sitl_args(mission: Mission, seed: int, duration_s: float | None,
     boat waits moored at the start pose, at rest, until armed, and the sitl gets no
     --duration (the rehearsal ends the run)."""
     args = ["--seed", str(seed)]
-    if mission.scenario is not None:  # the reproduction: the thesis's undamped hull
-        args += ["--profile", "thesis"]
+    if mission.scenario is not None:  # the thesis's undamped hull unless the file says
+        args += ["--profile", mission.scenario.vessel_profile]
     if sensors is not None:
         args += ["--sensors", sensors]
     if duration_s is not None and not realtime:

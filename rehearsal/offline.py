@@ -44,7 +44,13 @@ from rehearsal.mission import initial_pose
 from rehearsal.report import summary_line
 from rehearsal.report_folder import event_rows, vehicle_event_rows, write_folder
 from rehearsal.runlog import IDX, RunLog
-from rehearsal.scenario import Scenario, ScenarioError, autopilot_params, load_scenario
+from rehearsal.scenario import (
+    VESSEL_PROFILES,
+    Scenario,
+    ScenarioError,
+    autopilot_params,
+    load_scenario,
+)
 from rehearsal.sensor_frames import SensorFrames
 from sitl.conditions import run_conditions
 from sitl.esc import charge_mah
@@ -147,7 +153,7 @@ def _arm_in_auto(vehicle: Vehicle, scn: Scenario) -> None:
 
 
 def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
-                profile: str = "thesis", duration_s: float | None = None,
+                profile: str | None = None, duration_s: float | None = None,
                 progress: bool = False, retime_reference: bool = False,
                 hold_s: float = 0.0, vessel: Vessel | None = None,
                 sensors: SensorProfile | None = None,
@@ -178,7 +184,7 @@ def run_offline(scn: Scenario, *, ideal: bool = False, seed: int | None = None,
     retimed = None
     if retime_reference:
         scn, retimed = retimed_scenario(scn, model, voltage)
-    hull = vessel if vessel is not None else load_vessel(profile=profile)
+    hull = vessel if vessel is not None else load_vessel(profile=profile or scn.vessel_profile)
     sim = Simulator(hull, scn.environment, seeds=seed,
                     dt_s=1.0 / PHYSICS_HZ, ideal_actuators=ideal,
                     fixed_voltage_v=scn.supply_voltage_v)
@@ -326,8 +332,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ideal-actuators", action="store_true",
                     help="the thesis's ideal thrusters (thrust = command) and gains")
     ap.add_argument("--seed", type=int, default=None, help="disturbance seed (default: file)")
-    ap.add_argument("--profile", default="thesis", choices=("thesis", "realistic"),
-                    help="vessel profile (default thesis)")
+    ap.add_argument("--profile", default=None, choices=VESSEL_PROFILES,
+                    help="vessel profile (default: the scenario's [vessel] profile, thesis)")
     ap.add_argument("--duration", type=_positive_seconds, default=None,
                     help="stop early, after S > 0 seconds", metavar="S")
     ap.add_argument("--hold", type=_seconds, default=0.0, metavar="S",

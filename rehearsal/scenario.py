@@ -31,6 +31,10 @@ THESIS_RESULT_KEYS = ("mean_e_xy_m", "max_e_xy_m", "min_e_xy_m", "rmse_e_xy_m",
                       "mean_abs_e_psi_deg")
 
 
+#: The hull profiles of the packaged vessel file (sitl/data/roboboat.toml).
+VESSEL_PROFILES = ("thesis", "realistic")
+
+
 class ScenarioError(DataFileError):
     """A scenario file is invalid; the message names the file and the field once."""
 
@@ -67,6 +71,9 @@ class Scenario:
     feedforward_real: bool
     disturbance_observer_real: bool = False
     thesis: dict[str, float] = field(default_factory=dict)
+    #: the simulated hull (sitl/data/roboboat.toml): `thesis` for the reproduction, or
+    #: `realistic` (damped roll and pitch) for rehearsals built on a thesis track
+    vessel_profile: str = "thesis"
 
     @property
     def duration_s(self) -> float:
@@ -104,7 +111,7 @@ def load_scenario(path: str | Path) -> Scenario:
     track_file = (p.parent / r.text("track")).resolve()
     vessel = r.table("vessel", optional=True)
     vessel.check_keys(("initial_offset_m", "failed_thrusters", "fail_at_s",
-                       "start_on_reference"))
+                       "start_on_reference", "profile"))
     ox, oy = vessel.numbers("initial_offset_m", [0.0, 0.0], length=2)
     heading = heading_law(r.table("heading")) if "heading" in r else None
     try:
@@ -154,7 +161,8 @@ def load_scenario(path: str | Path) -> Scenario:
         start_on_reference=vessel.boolean("start_on_reference", True),
         design=design, gains_thesis=gains_thesis, gains_real=gains_real,
         feedforward_real=real.boolean("feedforward", True),
-        disturbance_observer_real=real.boolean("disturbance_observer", False), thesis=thesis)
+        disturbance_observer_real=real.boolean("disturbance_observer", False), thesis=thesis,
+        vessel_profile=vessel.text("profile", "thesis", choices=VESSEL_PROFILES))
 
 
 def autopilot_params(scn: Scenario, ideal: bool = False,

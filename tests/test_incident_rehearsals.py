@@ -53,9 +53,10 @@ def test_squall_blows_8_mps_for_30_s_and_the_track_is_kept(tmp_path):
     speed = np.hypot(truth["wind_vx_mps"], truth["wind_vy_mps"])
     assert np.allclose(speed[(t >= t_on) & (t < t_off)], 8.0, atol=1e-6)
     assert np.allclose(speed[(t < t_on) | (t >= t_off)], 2.7042, atol=1e-5)
-    # the loop holds against it: compared with the calm run (same seed, offline) the
-    # commanded force moves by the squall's push, and the track is kept within 5 cm
-    calm = run_offline(load_scenario(REPO / "missions" / "thesis" / "sim4.toml"),
+    # the loop holds against it: compared with the calm run (the same file offline, which
+    # plays no incidents: same seed, same hull) the commanded force moves by the squall's
+    # push, and the track is kept within 5 cm
+    calm = run_offline(load_scenario(REPO / "missions" / "incidents" / "squall.toml"),
                        duration_s=100.0).log
     log = res.log
     n = min(log.n, calm.n)

@@ -23,7 +23,7 @@ from rehearsal.offline import run_offline
 from rehearsal.processes import ProcessGroup
 from rehearsal.rehearse import rehearse
 from rehearsal.runlog import RunLog
-from rehearsal.scenario import load_scenario
+from rehearsal.scenario import ScenarioError, load_scenario
 from rehearsal.stack import connect_gcs, start_stack
 from tests.mavlink_vehicle_stub import REPO
 from tests.rehearse_checks import THESIS, assert_figures, assert_matches_offline
@@ -141,6 +141,13 @@ def test_a_waypoint_mission_flies_the_damped_hull_and_the_thesis_hull_would_caps
     assert "--profile" not in sitl_args(load_mission(square), 0, None)
     assert sitl_args(load_mission(THESIS / "sim3.toml"), 0, None)[2:4] == ["--profile",
                                                                           "thesis"]
+    squall = REPO / "missions" / "incidents" / "squall.toml"  # [vessel] profile = realistic
+    assert sitl_args(load_mission(squall), 0, None)[2:4] == ["--profile", "realistic"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(squall.read_text().replace('profile = "realistic"', 'profile = "damped"')
+                   .replace('track = "../', f'track = "{REPO}/missions/'))
+    with pytest.raises(ScenarioError, match=r"vessel\.profile.*'damped'"):
+        load_scenario(bad)
     res = rehearse(square, tmp_path / "default", figures=False, sensors="rtk")
     m = res.metrics
     assert res.monitor.completed and not m["capsized"]
