@@ -131,8 +131,9 @@ def tracking_sentence(metrics: dict, runlog: RunLog | None) -> str:
         inside = [(a, b) for a, b in spans if a <= t_worst <= b + CATCH_UP_S]
         if inside:
             a, b = inside[0]
-            text += (f", in the span {a:.1f}-{b:.1f} s where the reference asks for more "
-                     "thrust than the thrusters have")
+            where = ("in" if t_worst <= b else f"{t_worst - b:.1f} s after")
+            text += (f", {where} the span {a:.1f}-{b:.1f} s where the reference asks for "
+                     "more thrust than the thrusters have")
     return text + f"; heading error mean {metrics['e_psi_deg']['mean']:.1f} deg."
 
 
@@ -175,6 +176,9 @@ def conditions_lines(c: dict | None, metrics: dict) -> str:
         value = f"{f['value']:g} " if f.get("value") is not None else ""
         lines.append(f"- fault: {thruster_name(f['thruster'])} {f['mode']} {value}"
                      f"from {at(f['at_s'])}")
+    if metrics.get("incidents"):
+        lines.append("- these are the conditions at the start: the incidents below changed "
+                     "some of them during the run")
     return "\n".join(lines) + "\n"
 
 

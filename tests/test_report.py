@@ -104,6 +104,12 @@ def test_verdict_of_a_complete_run_is_the_first_line_with_its_duration():
     assert ("worst 12.6 cm at t = 7.0 s, in the span 6.0-7.5 s where the reference asks for "
             "more thrust than the thrusters have") in text
     assert "from t = 6.0 s to 7.5 s the reference asks for more thrust" in text
+    # worst within the catch-up allowance after a span: said as after it, not in it
+    before = metrics(feasibility={"spans_over_100pct_s": [[5.0, 6.6]],
+                                  "peak_envelope_fraction": 1.06, "peak_time_s": 6.0})
+    text = report_text(title="x", description="", metrics=before, events=[],
+                       runlog=synthetic_log(), plan_s=T_END_S, thesis=None, name="x")
+    assert "worst 12.6 cm at t = 7.0 s, 0.4 s after the span 5.0-6.6 s where" in text
 
 
 def test_verdicts_of_failed_runs_say_why():
@@ -153,6 +159,9 @@ def test_conditions_are_said_as_a_sailor_says_them():
     assert "- current: none" in text and "- wind: none" in text
     assert "- supply: the simulated battery" in text
     assert "- feedback: the EKF on the `gnss` sensors" in text
+    assert "incidents below changed" not in text
+    text = conditions_lines(calm, {"feedback": "ekf", "incidents": [{"phase": "started"}]})
+    assert "- these are the conditions at the start: the incidents below changed" in text
 
 
 def test_numbers_are_rounded_for_people():
