@@ -197,13 +197,7 @@ class Link:
                            f"says {'disarmed' if arm else 'armed'} after {timeout_s:g} s")
 
     def mode_number(self, mode: str | int) -> int:
-        mapping = mavutil.mode_mapping_byname(M.MAV_TYPE_SURFACE_BOAT)
-        if isinstance(mode, int) or str(mode).isdigit():
-            return int(mode)
-        name = str(mode).upper()
-        if name not in mapping:
-            raise GcsError(f"unknown mode {mode!r} (known: {', '.join(sorted(mapping))})")
-        return int(mapping[name])
+        return mode_number(mode)
 
     def set_mode(self, mode: str | int, timeout_s: float = 3.0) -> int:
         """DO_SET_MODE (ArduRover numbers) and wait for the heartbeat's custom_mode."""
@@ -308,6 +302,18 @@ def connect_from_args(args: argparse.Namespace,
                       ) -> Link:
     return connect(args.connect, args.heartbeat_timeout, source_system=args.source_system,
                    on_statustext=on_statustext)
+
+
+def mode_number(mode: str | int) -> int:
+    """ArduRover's custom mode number of a name (any case) or a number; GcsError names
+    the modes there are."""
+    mapping = mavutil.mode_mapping_byname(M.MAV_TYPE_SURFACE_BOAT)
+    if isinstance(mode, int) or str(mode).isdigit():
+        return int(mode)
+    name = str(mode).upper()
+    if name not in mapping:
+        raise GcsError(f"unknown mode {mode!r} (known: {', '.join(sorted(mapping))})")
+    return int(mapping[name])
 
 
 def run_on_vehicle(prog: str, args: argparse.Namespace, action: Callable[[Link], str]) -> int:

@@ -239,6 +239,21 @@ def write_wpl(path: Path | str, items: Sequence[MissionItem]) -> None:
     Path(path).write_text("\n".join(rows) + "\n", encoding="utf-8")
 
 
+#: Ground-station waypoint files (QGC's JSON plan, the WPL text Mission Planner also saves
+#: as .txt), told apart by content.
+WAYPOINT_SUFFIXES = (".plan", ".waypoints", ".txt")
+#: What a mission file may be: waypoints, or a track or scenario (TOML).
+MISSION_SUFFIXES = (*WAYPOINT_SUFFIXES, ".toml")
+
+
+def check_mission_suffix(path: Path | str) -> None:
+    """MissionFileError for a file that is no mission format by its name (say README.md),
+    before its content is read as if it were one."""
+    if Path(path).suffix.lower() not in MISSION_SUFFIXES:
+        raise MissionFileError(f"{path}: not a mission file: expected a QGC .plan, a WPL "
+                               ".waypoints (or .txt), or a track or scenario .toml")
+
+
 def read_mission_file(path: Path | str) -> list[MissionItem]:
     """Read either format, chosen by content (JSON object vs WPL header)."""
     path = Path(path)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gcs_scripts.connection import add_connection_args, run_on_vehicle
+from gcs_scripts.connection import GcsError, add_connection_args, mode_number, run_on_vehicle
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -17,8 +17,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("mode", help="mode name (MANUAL, AUTO, ...) or custom mode number")
     add_connection_args(ap)
     args = ap.parse_args(argv)
+    try:  # a bad name is the user's mistake, said before any connection is tried
+        number = mode_number(args.mode)
+    except GcsError as exc:
+        ap.error(str(exc))
     return run_on_vehicle("mode", args,
-                          lambda link: f"mode {args.mode.upper()} ({link.set_mode(args.mode)})")
+                          lambda link: f"mode {args.mode.upper()} ({link.set_mode(number)})")
 
 
 if __name__ == "__main__":

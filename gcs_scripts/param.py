@@ -21,13 +21,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gcs_scripts.connection import GcsError, Link, M, add_connection_args, run_on_vehicle
-from gcs_scripts.param_files import f32 as _f32
 from gcs_scripts.param_files import (
+    ParamFile,
     format_for,
     mavproxy_text,
     qgc_text,
     read_param_file,
 )
+from gcs_scripts.param_files import f32 as _f32
 
 REPLY_TIMEOUT_S = 1.0
 RETRIES = 3
@@ -167,11 +168,12 @@ class LoadReport:
         return out
 
 
-def load_params(link: Link, path: Path | str) -> LoadReport:
+def load_params(link: Link, source: Path | str | ParamFile) -> LoadReport:
     """Set the file's parameters this vehicle has; list the rest (not an error).
 
-    A QGC file saved from another system id is refused whole, as QGroundControl does."""
-    pf = read_param_file(path)
+    A QGC file saved from another system id is refused whole, as QGroundControl does.
+    `source`: a path, or the file already read (so a bad file fails before connecting)."""
+    pf = source if isinstance(source, ParamFile) else read_param_file(source)
     vehicle = read_all(link)
     report = LoadReport(pf.path, pf.format)
     if pf.format == "qgc":
@@ -216,6 +218,13 @@ def main(argv: list[str] | None = None) -> int:
     for p in (g, s, ls, sv, ld):
         add_connection_args(p)
     args = ap.parse_args(argv)
+    loading = None
+    if args.action == "load":  # a bad file is refused before any connection is tried
+        try:
+            loading = read_param_file(args.file)
+        except ValueError as exc:
+            print(f"param: error: {exc}", file=sys.stderr)
+            return 1
 
     def action(link: Link) -> str:
         if args.action == "get":
@@ -226,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
             n = save_params(link, args.file, args.format)
             return f"saved {n} parameters to {args.file}"
         if args.action == "load":
-            return "\n".join(load_params(link, args.file).lines())
+            return "\n".join(load_params(link, loading).lines())
         text = "\n".join(f"{k} {v:g}" for k, v in list_params(link).items())
         if args.out:
             Path(args.out).write_text(text + "\n", encoding="utf-8")

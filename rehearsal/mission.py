@@ -24,7 +24,7 @@ from autopilot.control.los import los_heading
 from autopilot.core.trajectory import Trajectory
 from autopilot.planning.tracks import track_from_table
 from datafile.toml_fields import read_toml
-from gcs_scripts.mission_files import read_mission_file
+from gcs_scripts.mission_files import check_mission_suffix, read_mission_file
 from gcs_scripts.track_files import is_scenario_table, without_rehearsal_tables
 from rehearsal.incidents import Incident, Setup, load_incidents
 from rehearsal.scenario import Scenario, load_scenario
@@ -67,22 +67,14 @@ class Mission:
         return self.trajectory.duration_s if self.trajectory is not None else None
 
 
-#: Ground-station waypoint files (QGC's JSON plan, the WPL text Mission Planner also saves
-#: as .txt), told apart by content (gcs_scripts.mission_files).
-WAYPOINT_SUFFIXES = (".plan", ".waypoints", ".txt")
-
-
 def load_mission(path: Path | str) -> Mission:
     """Classify and validate MISSION before any process starts; errors name the file
     and the field (ValueError, ScenarioError)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such mission file")
-    suffix = path.suffix.lower()
-    if suffix not in (".toml", *WAYPOINT_SUFFIXES):
-        raise ValueError(f"{path}: not a mission file: expected a QGC .plan, a WPL "
-                         ".waypoints (or .txt), or a track or scenario .toml")
-    if suffix != ".toml":
+    check_mission_suffix(path)
+    if path.suffix.lower() != ".toml":
         read_mission_file(path)
         return Mission(path, "waypoints", path.stem)
     doc = read_toml(path)

@@ -10,6 +10,7 @@ import pytest
 
 from autopilot.cli import main as autopilot_main
 from rehearsal.offline import main as offline_main
+from rehearsal.processes import free_port
 from rehearsal.rehearse import main as rehearse_main
 from rehearsal.thesis_table import main as thesis_table_main
 
@@ -67,3 +68,18 @@ def test_roboboat_rehearse_names_the_bad_option_or_file(argv, code, message, tmp
 def test_roboboat_autopilot_refuses_a_port_outside_16_bits(option, capsys):
     code, err = _refused(autopilot_main, [option, "99999"], capsys)
     assert code == 2 and f"{option} 99999: must be in 0..65535" in err
+
+
+@pytest.mark.parametrize(("tool", "argv", "code", "message"), [
+    ("mode", ["BOGUS"], 2, "unknown mode 'BOGUS' (known: ACRO, AUTO"),
+    ("param", ["load", "/nonexistent.parm"], 1, "/nonexistent.parm: cannot read"),
+    ("upload_mission", [str(REPO / "README.md")], 1, "README.md: not a mission file"),
+])
+def test_ground_station_tools_refuse_bad_arguments_before_connecting(tool, argv, code,
+                                                                      message, capsys):
+    """Nothing listens at the URL given: the tool must have refused before trying it."""
+    module = __import__(f"gcs_scripts.{tool}", fromlist=["main"])
+    url = f"tcp:127.0.0.1:{free_port('tcp')}"
+    got, err = _refused(module.main, [*argv, "--connect", url], capsys)
+    assert got == code and message in err
+    assert "Connection" not in err  # no connection was tried

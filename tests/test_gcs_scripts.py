@@ -149,6 +149,8 @@ def test_vehicle_side_refusal_is_reported_with_its_reason(ftp_stub):
     s, root = ftp_stub
     link = connect(f"udpout:127.0.0.1:{s.port}")
     try:
+        if not (root / "tracks" / "active.toml").exists():  # run alone: a good one first
+            link.ftp_put(SHORT_LINE.encode(), "/tracks/active.toml")
         before = (root / "tracks" / "active.toml").read_bytes()
         with pytest.raises(GcsError, match=r"refused.*duration_s"):
             link.ftp_put(b'shape = "line"\nduration_s = -1.0\n', "/tracks/active.toml")
