@@ -46,6 +46,22 @@ def add_options(ap: argparse.ArgumentParser, program: str) -> None:
       help=f"publish rate of a topic [Hz sim time], repeatable; topics: {names}")
 
 
+def check_endpoints(option: str, endpoints: list[str]) -> None:
+    """TelemetryOptionError naming `option` for anything not shaped PROTO/HOST:PORT (Zenoh's
+    own error is a JSON5 parse trace)."""
+    for ep in endpoints:
+        proto, sep, addr = ep.partition("/")
+        if not sep or not proto or ":" not in addr:
+            raise TelemetryOptionError(f"{option} {ep!r}: expected a Zenoh endpoint such as "
+                                       "tcp/127.0.0.1:7447")
+
+
+def check_config_file(option: str, path: str | None) -> None:
+    """TelemetryOptionError naming the option and the file when it is not there."""
+    if path is not None and not Path(path).is_file():
+        raise TelemetryOptionError(f"{option} {path}: no such file")
+
+
 def options_from_args(ns: argparse.Namespace, program: str) -> TelemetryOptions:
     """Validate; TelemetryOptionError names the option at fault."""
     rates: dict[str, float] = {}
@@ -64,14 +80,8 @@ def options_from_args(ns: argparse.Namespace, program: str) -> TelemetryOptions:
         if not (math.isfinite(hz) and 0.0 < hz <= 1000.0):
             raise TelemetryOptionError(f"--telemetry-rate {text!r}: HZ must be in (0, 1000]")
         rates[name] = hz
-    for opt, eps in (("--telemetry-listen", ns.telemetry_listen),
-                     ("--telemetry-connect", ns.telemetry_connect)):
-        for ep in eps:
-            proto, sep, addr = ep.partition("/")
-            if not sep or not proto or ":" not in addr:
-                raise TelemetryOptionError(f"{opt} {ep!r}: expected a Zenoh endpoint such "
-                                           "as tcp/127.0.0.1:7447")
-    if ns.telemetry_config is not None and not Path(ns.telemetry_config).is_file():
-        raise TelemetryOptionError(f"--telemetry-config {ns.telemetry_config}: no such file")
+    check_endpoints("--telemetry-listen", ns.telemetry_listen)
+    check_endpoints("--telemetry-connect", ns.telemetry_connect)
+    check_config_file("--telemetry-config", ns.telemetry_config)
     return TelemetryOptions(not ns.no_telemetry, tuple(ns.telemetry_listen),
                             tuple(ns.telemetry_connect), ns.telemetry_config, rates)

@@ -13,6 +13,7 @@ from rehearsal.offline import main as offline_main
 from rehearsal.processes import free_port
 from rehearsal.rehearse import main as rehearse_main
 from rehearsal.thesis_table import main as thesis_table_main
+from viewer.cli import main as view_main
 
 REPO = Path(__file__).resolve().parents[1]
 SIM8 = str(REPO / "missions" / "thesis" / "sim8.toml")
@@ -83,3 +84,15 @@ def test_ground_station_tools_refuse_bad_arguments_before_connecting(tool, argv,
     got, err = _refused(module.main, [*argv, "--connect", url], capsys)
     assert got == code and message in err
     assert "Connection" not in err  # no connection was tried
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--telemetry-config", "/nonexistent.json5"],
+     "--telemetry-config /nonexistent.json5: no such file"),
+    (["--connect", "notanendpoint"],
+     "--connect 'notanendpoint': expected a Zenoh endpoint such as tcp/127.0.0.1:7447"),
+])
+def test_roboboat_view_names_a_bad_telemetry_option(argv, message, tmp_path, capsys):
+    code, err = _refused(view_main, [*argv, "--save", str(tmp_path / "x.rrd")], capsys)
+    assert code == 2 and message in err
+    assert not (tmp_path / "x.rrd").exists()

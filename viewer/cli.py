@@ -21,6 +21,7 @@ import sys
 import time
 
 from links import telemetry as keys
+from telemetry.options import TelemetryOptionError, check_config_file, check_endpoints
 
 #: After a stop request, wait until no sample came for this long (at most DRAIN_MAX_S).
 DRAIN_QUIET_S = 0.3
@@ -79,7 +80,13 @@ def _query(session, k: str) -> dict | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:  # said by name here: Zenoh's own errors are a parse trace or a bare errno
+        check_endpoints("--connect", args.connect)
+        check_config_file("--telemetry-config", args.telemetry_config)
+    except TelemetryOptionError as exc:
+        ap.error(str(exc))
     import rerun as rr
 
     from viewer.blueprint import blueprint
@@ -87,8 +94,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         session = _session(args)
-    except Exception as exc:  # zenoh.ZError, a bad config file
-        print(f"roboboat-view: cannot open the Zenoh session: {exc}", file=sys.stderr)
+    except Exception as exc:  # zenoh.ZError, a config file Zenoh cannot read
+        where = f" ({args.telemetry_config})" if args.telemetry_config else ""
+        print(f"roboboat-view: cannot open the Zenoh session{where}: {exc}", file=sys.stderr)
         return 2
     rec = rr.RecordingStream("roboboat", recording_id=None)
     bp = blueprint(sorted(args.sysid) or [1])
