@@ -18,7 +18,9 @@ from gcs_scripts.connection import Link, M, add_connection_args, run_on_vehicle
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hold", description=__doc__.split("\n\n")[0])
     ap.add_argument("--continue", dest="resume", action="store_true",
-                    help="DO_PAUSE_CONTINUE 1 instead of mode HOLD")
+                    help="DO_PAUSE_CONTINUE 1 instead of mode HOLD: carry on with a plan "
+                         "paused in its own mode (DO_PAUSE_CONTINUE 0). It does not leave "
+                         "HOLD, which has nothing to continue: set AUTO again for that")
     add_connection_args(ap)
     args = ap.parse_args(argv)
 
