@@ -92,6 +92,12 @@ def envelope_config(model, voltage_v: float) -> AllocationConfig:
                             f_min_n=max(model.thrust_min_n, float(min_thrust_n(voltage_v))))
 
 
+def bare_track_conditions(model) -> tuple[AllocationConfig, float, float]:
+    """(envelope, current vx, vy [m/s]) a track without a scenario is judged and re-timed
+    against: still water, all four thrusters, the autopilot's nominal supply."""
+    return envelope_config(model, model.nominal_supply_v), 0.0, 0.0
+
+
 def planning_voltage(scn: Scenario, model) -> float:
     """The supply [V] a reference is judged against: the scenario's fixed supply, else
     the autopilot's nominal one (what the offline runner and the rehearsal both use)."""

@@ -18,7 +18,7 @@ from rehearsal.incident_report import incident_event_rows
 from rehearsal.merge import CONTROL_HZ, failed_thrusters, read_events, read_json
 from rehearsal.metrics import compute_metrics, navigation_metrics
 from rehearsal.mission import Mission
-from rehearsal.offline import envelope_config, feasibility_of, planning_voltage
+from rehearsal.offline import bare_track_conditions, feasibility_of, planning_voltage
 from rehearsal.report_folder import event_rows, write_folder
 from rehearsal.runlog import RunLog
 from sitl.sensor_profiles import SensorProfile
@@ -27,16 +27,15 @@ from sitl.sensor_profiles import SensorProfile
 def feasibility_for(mission: Mission) -> Feasibility | None:
     """The reference against the thrust envelope: a scenario at the voltage the offline
     runner uses (its fixed supply, else the autopilot's nominal one) in its current; a
-    bare track as rehearsal.retime judges it (still water, four thrusters, nominal
-    supply); None for a waypoint mission (its timing is the vehicle's own)."""
+    bare track as rehearsal.retime judges it (offline.bare_track_conditions); None for a
+    waypoint mission (its timing is the vehicle's own)."""
     model = load_vehicle_model()
     scn = mission.scenario
     if scn is not None:
         return feasibility_of(scn, model, planning_voltage(scn, model))
     if mission.trajectory is None:
         return None
-    return check_reference(mission.trajectory, model,
-                           envelope_config(model, model.nominal_supply_v), 0.0, 0.0)
+    return check_reference(mission.trajectory, model, *bare_track_conditions(model))
 
 
 def _track_speed(mission: Mission, runlog: RunLog) -> tuple[float, float, float]:

@@ -16,7 +16,12 @@ from autopilot.core.vehicle_model import load_vehicle_model
 from autopilot.planning.retiming import RetimedResult, retime
 from gcs_scripts.track_files import retimed_track_text, track_text_for
 from rehearsal.mission import Mission
-from rehearsal.offline import envelope_config, planning_voltage, retimed_scenario, run_offline
+from rehearsal.offline import (
+    bare_track_conditions,
+    planning_voltage,
+    retimed_scenario,
+    run_offline,
+)
 from rehearsal.scenario import Scenario
 from sitl.sensor_profiles import SensorProfile
 
@@ -34,10 +39,9 @@ def retimed_mission(mission: Mission) -> tuple[Mission, RetimedResult]:
     scn = mission.scenario
     if scn is not None:
         new_scn, res = retimed_scenario(scn, model, planning_voltage(scn, model))
-    else:  # a bare track: no current, all four thrusters, the nominal supply
+    else:
         new_scn = None
-        res = retime(mission.trajectory, model,
-                     envelope_config(model, model.nominal_supply_v), 0.0, 0.0)
+        res = retime(mission.trajectory, model, *bare_track_conditions(model))
     text = track_text_for(mission.path)
     if res.time_map is not None:
         text = retimed_track_text(text, res.time_map.as_table(), f"{mission.path} (re-timed)")
