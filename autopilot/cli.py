@@ -26,8 +26,6 @@ from telemetry.options import TelemetryOptionError
 from telemetry.options import add_options as add_telemetry_options
 from telemetry.options import options_from_args as telemetry_from_args
 
-MAX_PORT = 65535  # UDP and TCP ports are 16-bit
-
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="roboboat-autopilot", description=__doc__.split("\n\n")[0])
@@ -63,8 +61,8 @@ def endpoints(args: argparse.Namespace) -> Endpoints:
     outs += [parse_endpoint(o) for o in args.out]
     serials += [SERIAL_EXTRA_OUT] * len(args.out)
     for option, port in (("--sim-port", args.sim_port), ("--tcp-port", args.tcp_port)):
-        if port is not None and not 0 <= port <= MAX_PORT:
-            raise ValueError(f"{option} {port}: must be in 0..{MAX_PORT}")
+        if port is not None and not 0 <= port <= gcs_link.MAX_PORT:
+            raise ValueError(f"{option} {port}: must be in 0..{gcs_link.MAX_PORT}")
     tcp = gcs_link.tcp_port_for(n) if args.tcp_port is None else args.tcp_port
     return Endpoints(sim_link.port_for(n) if args.sim_port is None else args.sim_port,
                      None if args.no_tcp else tcp, outs, serials)

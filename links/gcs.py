@@ -11,6 +11,7 @@ from enum import IntEnum, IntFlag
 #: TCP server port and UDP out port of instance 0 (ArduPilot SITL's).
 DEFAULT_TCP_PORT = 5760
 DEFAULT_UDP_OUT_PORT = 14550
+MAX_PORT = 65535  # UDP and TCP port numbers are 16-bit: every port option is checked on it
 LOOPBACK = "127.0.0.1"
 #: The autopilot's system id (instance N: 1 + N) and component id.
 DEFAULT_SYSID = 1

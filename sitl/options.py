@@ -12,7 +12,7 @@ import re
 from dataclasses import dataclass, field
 
 from datafile import DataFileError
-from links.gcs import MAX_INSTANCE
+from links.gcs import MAX_INSTANCE, MAX_PORT
 from links.sim import DEFAULT_PORT, N_THRUSTERS, PWM_MAX_US, PWM_MIN_US, port_for
 from sitl.environment import Environment, Flow
 from sitl.sensor_faults import GpsFault, SensorFaultError, parse_gps_glitch, parse_gps_outage
@@ -116,7 +116,7 @@ def options_from_args(ns: argparse.Namespace) -> SitlOptions:
     if not 0 <= ns.instance <= MAX_INSTANCE:
         raise OptionError(f"--instance {ns.instance}: must be in 0..{MAX_INSTANCE}")
     sim_port = port_for(ns.instance) if ns.sim_port is None else ns.sim_port
-    if not 0 <= sim_port <= 65535:
+    if not 0 <= sim_port <= MAX_PORT:
         raise OptionError(f"--sim-port {sim_port}: not a UDP port")
     if ns.frame_hz <= 0 or ns.physics_hz <= 0 or ns.physics_hz % ns.frame_hz:
         raise OptionError(f"--physics-hz {ns.physics_hz} must be a positive multiple of "
