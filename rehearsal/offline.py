@@ -35,12 +35,10 @@ from autopilot.planning.feasibility import Feasibility, check_reference
 from autopilot.planning.retiming import RetimedResult, retime
 from autopilot.vehicle.events import StatusText
 from autopilot.vehicle.vehicle import Vehicle
-from datafile.toml_fields import DataFileError, read_toml
-from gcs_scripts.track_files import is_scenario_table
 from links.gcs import Mode
 from links.sim import N_THRUSTERS
 from rehearsal.metrics import compute_metrics, navigation_metrics
-from rehearsal.mission import initial_pose
+from rehearsal.mission import initial_pose, load_mission
 from rehearsal.report import summary_line
 from rehearsal.report_folder import event_rows, vehicle_event_rows, write_folder
 from rehearsal.runlog import IDX, RunLog
@@ -311,12 +309,13 @@ def _seconds(text: str) -> float:
 
 
 def _not_a_scenario(path: str) -> str | None:
-    """The message for a track file given where a scenario is needed, else None."""
+    """The message for a track file given where a scenario is needed, else None (the
+    classification is rehearsal.mission's)."""
     try:
-        doc = read_toml(Path(path))
-    except DataFileError:
+        kind = load_mission(path).kind
+    except ValueError:  # not a readable mission of any kind: the scenario error says why
         return None
-    if is_scenario_table(doc) or "shape" not in doc:
+    if kind != "track":
         return None
     return (f"{path}: a track file, not a scenario: roboboat-offline flies thesis "
             "scenarios (a scenario names its track); fly a track file with "
